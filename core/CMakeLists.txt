@@ -1,0 +1,42 @@
+# One static library per pipeline stage (folder), so a stage and its tests build alone.
+# The dependency order below is the data flow: util <- io, quality <- geometry <- features
+# <- field <- grid <- mesh <- pipeline.
+set(_deps_util)
+set(_deps_io util)
+set(_deps_quality util)
+set(_deps_geometry util io)
+set(_deps_features util geometry)
+set(_deps_field util geometry features)
+set(_deps_grid util geometry field)
+set(_deps_mesh util geometry grid quality)
+set(_deps_pipeline util io quality geometry features field grid mesh)
+
+foreach(stage ${HEXMESH_STAGES})
+  file(GLOB _src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/*.cpp)
+  set(_lib hexmesh_${stage})
+  if(_src)
+    add_library(${_lib} STATIC ${_src})
+    target_include_directories(${_lib} PUBLIC ${PROJECT_SOURCE_DIR})
+    target_include_directories(${_lib} SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR})
+    foreach(d ${_deps_${stage}})
+      if(TARGET hexmesh_${d})
+        target_link_libraries(${_lib} PUBLIC hexmesh_${d})
+      endif()
+    endforeach()
+    if(EMSCRIPTEN)
+      # JS-based exception catching: the core catches std::bad_alloc and friends at stage
+      # boundaries and turns them into a Status (TOOLCHAIN.md, "Exceptions").
+      target_compile_options(${_lib} PUBLIC -fexceptions)
+      target_link_options(${_lib} PUBLIC -fexceptions)
+    endif()
+  else()
+    add_library(${_lib} INTERFACE)
+    target_include_directories(${_lib} INTERFACE ${PROJECT_SOURCE_DIR})
+    target_include_directories(${_lib} SYSTEM INTERFACE ${EIGEN3_INCLUDE_DIR})
+  endif()
+endforeach()
+
+add_library(hexmesh_core INTERFACE)
+foreach(stage ${HEXMESH_STAGES})
+  target_link_libraries(hexmesh_core INTERFACE hexmesh_${stage})
+endforeach()

@@ -1,0 +1,44 @@
+// The background grid: a set of leaf cells of a 3-refinement (27-subdivision) hierarchy over
+// a box of level-0 cubes. Level l cells have edge coarse_size / 3^l. A uniform grid is the
+// special case where every leaf has the same level.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/types.h"
+
+namespace hex::grid {
+
+/// A leaf cell: [origin + ijk * h, origin + (ijk + 1) * h] with h = CellSize(level).
+struct GridCell {
+  std::array<int32_t, 3> ijk{};
+  uint8_t level = 0;
+};
+
+struct Grid {
+  std::array<double, 3> origin{};
+  double coarse_size = 1;            ///< edge of a level-0 cell
+  std::array<int32_t, 3> dims{};     ///< level-0 cells per axis
+  std::vector<GridCell> cells;       ///< the leaves
+
+  double CellSize(int level) const;
+  Box3 CellBox(const GridCell& c) const;
+};
+
+/// Level-0 box for a surface: the bounding box grown by one coarse cell on every side (so
+/// the solid is strictly inside), cells of edge `coarse_size`.
+Grid CoarseGrid(const Box3& bbox, double coarse_size);
+
+/// Every level-0 cell of `coarse` subdivided `level` times (27^level children each).
+Grid UniformGrid(const Grid& coarse, int level);
+
+/// Number of leaves UniformGrid(coarse, level) would have (to check budgets first).
+double UniformCellCount(const Grid& coarse, int level);
+
+/// Default coarse cell size for a bounding box: longest side / 8.
+double DefaultCoarseSize(const Box3& bbox);
+
+}  // namespace hex::grid

@@ -1,0 +1,49 @@
+// Mesher options: one struct with defaults, and one table of names shared by the CLI
+// (--feature-angle 30), the JavaScript API ({featureAngle: 30}) and the web form.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/types.h"
+
+namespace hex::pipeline {
+
+struct MeshOptions {
+  double size = 0;                  ///< coarsest (level-0) cell edge; 0 = longest bbox side / 8
+  int max_level = 2;                ///< deepest 3-refinement level (cell edge size / 3^L)
+  double feature_angle = 30;        ///< degrees: dihedral angle above which an edge is a CL
+  double curvature_angle = 5;       ///< degrees: eps of the curvature criterion
+  int min_layers = 3;               ///< thickness criterion: element layers across any wall
+  double alpha = 0.001;             ///< stop refining when marked / all < alpha
+  double max_cells = 5'000'000;     ///< cell budget of the grid
+  double max_triangles = 20'000'000;///< STL triangle limit
+  int smooth_iterations = 20;       ///< quality stage: smoothing sweeps
+  std::string sizing;               ///< sizing field as JSON text (CLI: --sizing FILE.json)
+};
+
+/// One option: its CLI flag name (without "--"), camelCase JS name, kind and help.
+struct OptionInfo {
+  const char* name;      ///< "feature-angle"
+  const char* js_name;   ///< "featureAngle"
+  const char* kind;      ///< "number", "integer" or "json"
+  const char* help;
+  const char* used_by;   ///< the stage that reads it ("features", "field", "grid", ...)
+};
+
+/// Every option, in the order --help lists them.
+const std::vector<OptionInfo>& OptionTable();
+
+/// Sets option `name` (CLI or JS spelling) from its text value, validating range.
+/// Returns kInvalidOption with a message naming the option and the allowed range.
+Status SetOption(MeshOptions& options, const std::string& name, const std::string& value,
+                 std::string* message);
+
+/// Checks every field's range (used after building options in code).
+Status ValidateOptions(const MeshOptions& options, std::string* message);
+
+/// The options as a JSON object with the CLI names, for the report.
+std::string OptionsJson(const MeshOptions& options);
+
+}  // namespace hex::pipeline

@@ -1,0 +1,15 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One test binary per stage: tests/unit/<stage>_*test.cpp -> hexmesh_<stage>_tests.
+set(HEXMESH_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "the read-only shared/ folder (corpus, judge)")
+foreach(stage ${HEXMESH_STAGES})
+  file(GLOB _tsrc CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/${stage}_*test.cpp)
+  if(_tsrc)
+    add_executable(hexmesh_${stage}_tests ${_tsrc})
+    target_link_libraries(hexmesh_${stage}_tests PRIVATE hexmesh_core GTest::gtest_main)
+    target_compile_definitions(hexmesh_${stage}_tests PRIVATE
+      HEXMESH_SHARED_DIR="${HEXMESH_SHARED_DIR}" HEXMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    gtest_discover_tests(hexmesh_${stage}_tests DISCOVERY_TIMEOUT 60)
+  endif()
+endforeach()
