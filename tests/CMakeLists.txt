@@ -7,7 +7,7 @@ foreach(stage ${HEXMESH_STAGES})
   file(GLOB _tsrc CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/${stage}_*test.cpp)
   if(_tsrc)
     add_executable(hexmesh_${stage}_tests ${_tsrc})
-    target_link_libraries(hexmesh_${stage}_tests PRIVATE hexmesh_core GTest::gtest_main)
+    target_link_libraries(hexmesh_${stage}_tests PRIVATE hexmesh_${stage} GTest::gtest_main)
     target_compile_definitions(hexmesh_${stage}_tests PRIVATE
       HEXMESH_SHARED_DIR="${HEXMESH_SHARED_DIR}" HEXMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     gtest_discover_tests(hexmesh_${stage}_tests DISCOVERY_TIMEOUT 60)

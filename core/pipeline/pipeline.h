@@ -65,6 +65,9 @@ class Pipeline {
   /// returned false (the pipeline stays usable; completed stages are kept).
   Status RunTo(Stage last, const ProgressFn& progress = nullptr);
 
+  /// The last stage with a current result (kRead right after Load).
+  Stage LastDone() const;
+
   /// Status and message of the last Load/RunTo.
   Status LastStatus() const;
   const std::string& LastMessage() const;
@@ -87,9 +90,15 @@ class Pipeline {
   std::string ReportJson() const;
   /// --dump-features VTK polydata (empty if the features stage has not run).
   std::string FeaturesVtk() const;
+  /// --dump-field VTK polydata: refinement source points and the grid's target levels
+  /// (empty if the grid stage has not run).
+  std::string FieldVtk() const;
+
+ /// Opaque stage state (core/pipeline/state.h); public only so the stage runners and the
+  /// report writer, which live in their own files, can name it.
+  struct State;
 
  private:
-  struct State;
   std::unique_ptr<State> s_;
 };
 

@@ -1,0 +1,277 @@
+#include "core/mesh/core_mesh.h"
+
+#include <algorithm>
+#include <array>
+#include <deque>
+#include <unordered_map>
+
+#include "core/mesh/hex_topology.h"
+
+namespace hex::mesh {
+namespace {
+
+/** A uniform lattice of n[0] x n[1] x n[2] cells of edge h from origin. */
+struct Lattice {
+  std::array<int64_t, 3> n{};
+  std::array<double, 3> origin{};
+  double h = 1;
+  int level = 0;
+  int64_t CellCount() const { return n[0] * n[1] * n[2]; }
+  int64_t NodeCount() const { return (n[0] + 1) * (n[1] + 1) * (n[2] + 1); }
+  int64_t Cell(int64_t i, int64_t j, int64_t k) const { return i + n[0] * (j + n[1] * k); }
+  int64_t Node(int64_t i, int64_t j, int64_t k) const {
+    return i + (n[0] + 1) * (j + (n[1] + 1) * k);
+  }
+  geometry::Vec3 NodePoint(int64_t i, int64_t j, int64_t k) const {
+    return {origin[0] + i * h, origin[1] + j * h, origin[2] + k * h};
+  }
+};
+
+/** Uniform lattice of a grid whose leaves all have one level and fill the box. */
+bool UniformLattice(const grid::Grid& g, Lattice* lat, std::string* message) {
+  if (g.cells.empty()) {
+    *message = "the grid has no cells";
+    return false;
+  }
+  int level = g.cells.front().level;
+  for (const grid::GridCell& c : g.cells) {
+    if (c.level != level) {
+      *message =
+          "mixed-level (adaptive) grids need the 3-refinement transition templates, which "
+          "this build does not have yet";
+      return false;
+    }
+  }
+  int64_t f = 1;
+  for (int l = 0; l < level; ++l) f *= 3;
+  for (int a = 0; a < 3; ++a) lat->n[a] = g.dims[a] * f;
+  if (static_cast<int64_t>(g.cells.size()) != lat->CellCount()) {
+    *message = "uniform grid does not fill its box";
+    return false;
+  }
+  lat->origin = g.origin;
+  lat->h = g.CellSize(level);
+  lat->level = level;
+  return true;
+}
+
+/** Lattice node ids of the 8 corners of cell (i,j,k), VTK order. */
+std::array<int64_t, 8> CellNodes(const Lattice& lat, int64_t i, int64_t j, int64_t k) {
+  std::array<int64_t, 8> v;
+  for (int c = 0; c < 8; ++c)
+    v[c] = lat.Node(i + kHexCorner[c][0], j + kHexCorner[c][1], k + kHexCorner[c][2]);
+  return v;
+}
+
+/** Hex mesh of the cells with keep[c] != 0, nodes renumbered in first-use order. */
+HexMesh CellsToMesh(const Lattice& lat, const std::vector<uint8_t>& keep, HexOrigin origin) {
+  HexMesh m;
+  std::vector<int64_t> new_id(static_cast<std::size_t>(lat.NodeCount()), -1);
+  std::vector<std::array<int64_t, 3>> node_ijk;
+  for (int64_t k = 0; k < lat.n[2]; ++k)
+    for (int64_t j = 0; j < lat.n[1]; ++j)
+      for (int64_t i = 0; i < lat.n[0]; ++i) {
+        if (!keep[lat.Cell(i, j, k)]) continue;
+        for (int c = 0; c < 8; ++c) {
+          int64_t ii = i + kHexCorner[c][0], jj = j + kHexCorner[c][1],
+                  kk = k + kHexCorner[c][2];
+          int64_t& id = new_id[lat.Node(ii, jj, kk)];
+          if (id < 0) {
+            id = static_cast<int64_t>(node_ijk.size());
+            node_ijk.push_back({ii, jj, kk});
+          }
+          m.hexes.push_back(static_cast<uint32_t>(id));
+        }
+      }
+  m.positions.reserve(node_ijk.size() * 3);
+  for (const auto& p : node_ijk) {
+    geometry::Vec3 x = lat.NodePoint(p[0], p[1], p[2]);
+    m.positions.insert(m.positions.end(), x.begin(), x.end());
+  }
+  m.level.assign(m.HexCount(), static_cast<uint8_t>(lat.level));
+  m.origin.assign(m.HexCount(), static_cast<uint8_t>(origin));
+  return m;
+}
+
+/** ok[mask]: in a 2x2x2 block (bit = dx + 2dy + 4dz), both the kept and the empty cells
+ *  are face-connected, i.e. the boundary surface is a 2-manifold at the shared vertex. */
+std::array<bool, 256> ManifoldVertexTable() {
+  std::array<bool, 256> ok{};
+  auto connected = [](int set) {
+    if (set == 0) return true;
+    int seen = set & -set, grow = seen;
+    while (grow) {
+      int next = 0;
+      for (int b = 0; b < 8; ++b) {
+        if (!(grow >> b & 1)) continue;
+        for (int bit : {1, 2, 4}) {
+          int nb = b ^ bit;
+          if ((set >> nb & 1) && !(seen >> nb & 1)) next |= 1 << nb;
+        }
+      }
+      seen |= next;
+      grow = next;
+    }
+    return seen == set;
+  };
+  for (int m = 0; m < 256; ++m) ok[m] = connected(m) && connected(~m & 255);
+  return ok;
+}
+
+/** Removes kept cells until every lattice vertex is manifold; returns how many. */
+std::size_t MakeManifold(const Lattice& lat, std::vector<uint8_t>* keep) {
+  static const std::array<bool, 256> kOk = ManifoldVertexTable();
+  auto kept = [&](int64_t i, int64_t j, int64_t k) {
+    if (i < 0 || j < 0 || k < 0 || i >= lat.n[0] || j >= lat.n[1] || k >= lat.n[2])
+      return false;
+    return (*keep)[lat.Cell(i, j, k)] != 0;
+  };
+  auto mask_at = [&](int64_t i, int64_t j, int64_t k) {  // vertex (i,j,k)
+    int m = 0;
+    for (int b = 0; b < 8; ++b)
+      if (kept(i - 1 + (b & 1), j - 1 + (b >> 1 & 1), k - 1 + (b >> 2 & 1))) m |= 1 << b;
+    return m;
+  };
+  auto face_neighbors = [&](int64_t i, int64_t j, int64_t k) {
+    return kept(i - 1, j, k) + kept(i + 1, j, k) + kept(i, j - 1, k) + kept(i, j + 1, k) +
+           kept(i, j, k - 1) + kept(i, j, k + 1);
+  };
+  std::deque<std::array<int64_t, 3>> work;
+  for (int64_t k = 0; k <= lat.n[2]; ++k)
+    for (int64_t j = 0; j <= lat.n[1]; ++j)
+      for (int64_t i = 0; i <= lat.n[0]; ++i)
+        if (!kOk[mask_at(i, j, k)]) work.push_back({i, j, k});
+  std::size_t removed = 0;
+  while (!work.empty()) {
+    auto [i, j, k] = work.front();
+    work.pop_front();
+    int m = mask_at(i, j, k);
+    if (kOk[m]) continue;
+    // Remove the loosest kept cell of the block (fewest kept face neighbours).
+    int best = -1, best_n = 7;
+    for (int b = 0; b < 8; ++b) {
+      if (!(m >> b & 1)) continue;
+      int n = face_neighbors(i - 1 + (b & 1), j - 1 + (b >> 1 & 1), k - 1 + (b >> 2 & 1));
+      if (n < best_n) best = b, best_n = n;
+    }
+    int64_t ci = i - 1 + (best & 1), cj = j - 1 + (best >> 1 & 1), ck = k - 1 + (best >> 2 & 1);
+    (*keep)[lat.Cell(ci, cj, ck)] = 0;
+    ++removed;
+    for (int c = 0; c < 8; ++c)
+      work.push_back({ci + kHexCorner[c][0], cj + kHexCorner[c][1], ck + kHexCorner[c][2]});
+  }
+  return removed;
+}
+
+/** Inside flag per lattice node; nodes outside the surface's box are outside. */
+bool ClassifyNodes(const Lattice& lat, const geometry::Bvh& bvh, const FractionFn& progress,
+                   std::vector<uint8_t>* inside) {
+  Box3 box = bvh.Bounds();
+  inside->assign(static_cast<std::size_t>(lat.NodeCount()), 0);
+  for (int64_t k = 0; k <= lat.n[2]; ++k) {
+    if (progress && !progress(0.8 * k / double(lat.n[2] + 1))) return false;
+    for (int64_t j = 0; j <= lat.n[1]; ++j)
+      for (int64_t i = 0; i <= lat.n[0]; ++i) {
+        geometry::Vec3 p = lat.NodePoint(i, j, k);
+        bool in_box = true;
+        for (int a = 0; a < 3; ++a) in_box &= p[a] >= box.min[a] && p[a] <= box.max[a];
+        if (in_box && bvh.Inside(p)) (*inside)[lat.Node(i, j, k)] = 1;
+      }
+  }
+  return true;
+}
+
+}  // namespace
+
+GridMeshResult GridToHexMesh(const grid::Grid& grid) {
+  GridMeshResult r;
+  Lattice lat;
+  if (!UniformLattice(grid, &lat, &r.message)) {
+    r.status = Status::kNotImplemented;
+    return r;
+  }
+  std::vector<uint8_t> all(static_cast<std::size_t>(lat.CellCount()), 1);
+  r.mesh = CellsToMesh(lat, all, HexOrigin::kGrid);
+  return r;
+}
+
+CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
+                       const FractionFn& progress) {
+  CoreResult r;
+  Lattice lat;
+  if (!UniformLattice(grid, &lat, &r.message)) {
+    r.status = Status::kNotImplemented;
+    return r;
+  }
+  std::vector<uint8_t> node_in;
+  if (!ClassifyNodes(lat, bvh, progress, &node_in)) {
+    r.status = Status::kCancelled;
+    r.message = "cancelled while classifying grid nodes";
+    return r;
+  }
+  std::vector<uint8_t> keep(static_cast<std::size_t>(lat.CellCount()), 0);
+  for (int64_t k = 0; k < lat.n[2]; ++k)
+    for (int64_t j = 0; j < lat.n[1]; ++j)
+      for (int64_t i = 0; i < lat.n[0]; ++i) {
+        bool all_in = true;
+        for (int64_t v : CellNodes(lat, i, j, k)) all_in &= node_in[v] != 0;
+        if (!all_in) continue;
+        geometry::Vec3 c = lat.NodePoint(i, j, k);
+        for (double& x : c) x += 0.5 * lat.h;
+        if (bvh.Inside(c)) keep[lat.Cell(i, j, k)] = 1;
+      }
+  if (progress && !progress(0.9)) {
+    r.status = Status::kCancelled;
+    r.message = "cancelled while selecting core cells";
+    return r;
+  }
+  r.inside_cells = static_cast<std::size_t>(std::count(keep.begin(), keep.end(), 1));
+  r.removed_for_manifold = MakeManifold(lat, &keep);
+  if (r.removed_for_manifold > 0) {
+    r.warnings.push_back({"core_manifold_cleanup",
+                          std::to_string(r.removed_for_manifold) + " of " +
+                              std::to_string(r.inside_cells) +
+                              " inside cells removed so the core boundary is a 2-manifold"});
+  }
+  r.mesh = CellsToMesh(lat, keep, HexOrigin::kCore);
+  if (r.mesh.HexCount() == 0) {
+    r.status = Status::kEmptyInput;
+    r.message = "no grid cell lies inside the solid: the grid is too coarse for this model "
+                "(lower --size or raise --max-level)";
+  }
+  return r;
+}
+
+std::vector<uint32_t> BoundaryQuads(const HexMesh& mesh) {
+  struct Key {
+    std::array<uint32_t, 4> v;
+    bool operator==(const Key& o) const { return v == o.v; }
+  };
+  struct KeyHash {
+    std::size_t operator()(const Key& k) const {
+      uint64_t h = 1469598103934665603ull;
+      for (uint32_t x : k.v) h = (h ^ x) * 1099511628211ull;
+      return static_cast<std::size_t>(h);
+    }
+  };
+  std::unordered_map<Key, uint32_t, KeyHash> count;
+  count.reserve(mesh.HexCount() * 4);
+  std::size_t nh = mesh.HexCount();
+  auto face_key = [&](std::size_t h, int f) {
+    Key k;
+    for (int c = 0; c < 4; ++c) k.v[c] = mesh.hexes[8 * h + kHexFaces[f][c]];
+    std::sort(k.v.begin(), k.v.end());
+    return k;
+  };
+  for (std::size_t h = 0; h < nh; ++h)
+    for (int f = 0; f < 6; ++f) ++count[face_key(h, f)];
+  std::vector<uint32_t> quads;
+  for (std::size_t h = 0; h < nh; ++h)
+    for (int f = 0; f < 6; ++f) {
+      if (count[face_key(h, f)] != 1) continue;
+      for (int c = 0; c < 4; ++c) quads.push_back(mesh.hexes[8 * h + kHexFaces[f][c]]);
+    }
+  return quads;
+}
+
+}  // namespace hex::mesh

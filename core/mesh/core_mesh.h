@@ -1,0 +1,52 @@
+// From the background grid to hexahedral meshes: the grid itself as hexes, and the jagged
+// core mesh (paper section 2.3: the grid cells inside the solid).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/geometry/bvh.h"
+#include "core/grid/grid.h"
+#include "core/types.h"
+
+namespace hex::mesh {
+
+/// Progress in [0, 1]; return false to cancel.
+using FractionFn = std::function<bool(double)>;
+
+struct GridMeshResult {
+  Status status = Status::kOk;
+  std::string message;
+  HexMesh mesh;  ///< every leaf of the grid, origin kGrid
+};
+
+/// The grid's leaves as a conforming hex mesh (shared nodes). This build handles uniform
+/// grids (all leaves one level); a mixed-level grid gives kNotImplemented until the
+/// 3-refinement transition templates land.
+GridMeshResult GridToHexMesh(const grid::Grid& grid);
+
+struct CoreResult {
+  Status status = Status::kOk;
+  std::string message;
+  HexMesh mesh;                       ///< kept cells, origin kCore, nodes compacted
+  std::size_t inside_cells = 0;       ///< cells with 8 corners and centre inside
+  std::size_t removed_for_manifold = 0;  ///< inside cells removed to make the boundary manifold
+  std::vector<Warning> warnings;
+};
+
+/// The jagged core mesh: the cells of a uniform grid whose 8 corners and centre are inside
+/// the solid (generalised winding number >= 0.5), then cells removed until the boundary is a
+/// 2-manifold (no two kept cells meet only along an edge or at a vertex, and no two empty
+/// regions touch that way), so the matching stage gets a clean quad surface.
+/// kNotImplemented for mixed-level grids; kCancelled if progress returned false; kEmptyInput
+/// when no cell is inside (grid too coarse for the model: message says so).
+CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
+                       const FractionFn& progress = nullptr);
+
+/// Boundary faces of a hex mesh: faces used by one hex, as 4 node ids each, oriented
+/// outward (the hex's own kHexFaces order), in hex order.
+std::vector<uint32_t> BoundaryQuads(const HexMesh& mesh);
+
+}  // namespace hex::mesh

@@ -1,0 +1,301 @@
+#include "core/pipeline/pipeline.h"
+
+#include <chrono>
+#include <exception>
+#include <new>
+
+#include "core/features/features.h"
+#include "core/field/field.h"
+#include "core/geometry/bvh.h"
+#include "core/geometry/surface_repair.h"
+#include "core/grid/grid.h"
+#include "core/io/stl.h"
+#include "core/mesh/core_mesh.h"
+#include "core/pipeline/state.h"
+#include "core/quality/hex_quality.h"
+
+namespace hex::pipeline {
+
+namespace {
+
+const char* const kStageNames[kStageCount] = {"read", "features", "grid",
+                                               "core", "matched", "final"};
+
+/** First stage whose result depends on an option that differs between a and b. */
+int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
+  if (a.max_triangles != b.max_triangles) return static_cast<int>(Stage::kRead);
+  if (a.feature_angle != b.feature_angle) return static_cast<int>(Stage::kFeatures);
+  if (a.size != b.size || a.max_level != b.max_level || a.curvature_angle != b.curvature_angle ||
+      a.min_layers != b.min_layers || a.alpha != b.alpha || a.max_cells != b.max_cells ||
+      a.sizing != b.sizing)
+    return static_cast<int>(Stage::kGrid);
+  if (a.smooth_iterations != b.smooth_iterations) return static_cast<int>(Stage::kFinal);
+  return kStageCount;
+}
+
+/** Viewer-friendly copy of the features: polylines as points. */
+FeatureView MakeFeatureView(const Surface& s, const features::Features& f) {
+  FeatureView v;
+  v.surfaces = f.surfaces;
+  v.surface_id = f.surface_id;
+  v.feature_edges = f.edges.size() / 2;
+  v.curve_offsets.push_back(0);
+  for (std::size_t c = 0; c + 1 < f.curve_offsets.size(); ++c) {
+    for (uint32_t i = f.curve_offsets[c]; i < f.curve_offsets[c + 1]; ++i) {
+      uint32_t vtx = f.curve_vertices[i];
+      for (int a = 0; a < 3; ++a) v.curve_points.push_back(s.positions[3 * vtx + a]);
+    }
+    v.curve_offsets.push_back(static_cast<uint32_t>(v.curve_points.size() / 3));
+  }
+  for (uint32_t vtx : f.corners)
+    for (int a = 0; a < 3; ++a) v.corners.push_back(s.positions[3 * vtx + a]);
+  return v;
+}
+
+double Now() {
+  using namespace std::chrono;
+  return duration<double>(steady_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+const char* StageName(Stage s) { return kStageNames[static_cast<int>(s)]; }
+
+bool ParseStage(const std::string& name, Stage* out) {
+  for (int i = 0; i < kStageCount; ++i) {
+    if (name == kStageNames[i]) {
+      *out = static_cast<Stage>(i);
+      return true;
+    }
+  }
+  return false;
+}
+
+bool StageAvailable(Stage s) { return s <= Stage::kCore; }
+
+Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
+Pipeline::~Pipeline() = default;
+
+Status Pipeline::SetOptions(const MeshOptions& options, std::string* message) {
+  Status st = ValidateOptions(options, message);
+  if (st != Status::kOk) return st;
+  int first = FirstAffectedStage(s_->options, options);
+  s_->options = options;
+  for (int i = first; i < kStageCount; ++i) s_->done[i] = false;
+  return Status::kOk;
+}
+
+const MeshOptions& Pipeline::Options() const { return s_->options; }
+
+Status Pipeline::Load(const uint8_t* bytes, std::size_t n, const std::string& name) {
+  s_->bytes.assign(bytes, bytes + n);
+  s_->name = name;
+  s_->loaded = true;
+  s_->done.fill(false);
+  Status st = RunTo(Stage::kRead);
+  if (st != Status::kOk) {
+    s_->loaded = false;
+    s_->bytes.clear();
+    s_->bytes.shrink_to_fit();
+  }
+  return st;
+}
+
+namespace {
+
+using State = Pipeline::State;
+
+/** Adapts the pipeline progress callback to one stage's fraction callback. */
+mesh::FractionFn StageProgress(const ProgressFn& progress, Stage s) {
+  if (!progress) return nullptr;
+  return [progress, s](double f) { return progress(s, f); };
+}
+
+Status RunRead(State& s, const ProgressFn&) {
+  io::StlReadOptions ro;
+  ro.max_triangles = static_cast<std::size_t>(s.options.max_triangles);
+  io::StlReadResult r = io::ReadStl(s.bytes.data(), s.bytes.size(), ro);
+  if (r.status != Status::kOk) {
+    s.message = s.name + ": " + r.message;
+    return r.status;
+  }
+  geometry::RepairResult rep = geometry::RepairSurface(r.soup);
+  if (rep.status != Status::kOk) {
+    s.message = s.name + ": " + rep.message;
+    return rep.status;
+  }
+  s.surface = std::move(rep.surface);
+  s.stats = rep.stats;
+  s.warnings[0] = std::move(r.warnings);
+  for (Warning& w : rep.warnings) s.warnings[0].push_back(std::move(w));
+  s.bvh = std::make_unique<geometry::Bvh>(s.surface);
+  return Status::kOk;
+}
+
+Status RunFeatures(State& s, const ProgressFn&) {
+  features::FeatureOptions fo;
+  fo.feature_angle_deg = s.options.feature_angle;
+  s.features = features::IdentifyFeatures(s.surface, fo);
+  s.feature_view = MakeFeatureView(s.surface, s.features);
+  return Status::kOk;
+}
+
+field::FieldOptions MakeFieldOptions(const MeshOptions& o) {
+  field::FieldOptions fo;
+  fo.curvature_angle_deg = o.curvature_angle;
+  fo.min_layers = o.min_layers;
+  fo.alpha = o.alpha;
+  fo.max_cells = o.max_cells;
+  fo.max_level = o.max_level;
+  fo.sizing_json = o.sizing;
+  return fo;
+}
+
+Status RunGrid(State& s, const ProgressFn& progress) {
+  field::FieldOptions fo = MakeFieldOptions(s.options);
+  field::FieldResult fr = field::BuildRefinementField(s.surface, s.features, *s.bvh, fo);
+  if (fr.status != Status::kOk) {
+    s.message = fr.message;
+    return fr.status;
+  }
+  s.field = std::move(fr.field);
+  s.warnings[2] = std::move(fr.warnings);
+  if (progress && !progress(Stage::kGrid, 0.3)) return Status::kCancelled;
+  double h0 = s.options.size > 0 ? s.options.size : grid::DefaultCoarseSize(s.stats.bbox);
+  grid::Grid coarse = grid::CoarseGrid(s.stats.bbox, h0);
+  field::LevelChoice lc = field::ChooseUniformLevel(s.field, coarse, *s.bvh, fo);
+  for (Warning& w : lc.warnings) s.warnings[2].push_back(std::move(w));
+  if (grid::UniformCellCount(coarse, lc.level) > s.options.max_cells) {
+    s.message = "the grid at level " + std::to_string(lc.level) + " would have " +
+                std::to_string(static_cast<long long>(grid::UniformCellCount(coarse, lc.level))) +
+                " cells, over --max-cells " +
+                std::to_string(static_cast<long long>(s.options.max_cells));
+    return Status::kTooManyCells;
+  }
+  s.grid = grid::UniformGrid(coarse, lc.level);
+  s.grid_info = {lc.level, h0, s.grid.CellSize(lc.level), coarse.dims, s.grid.cells.size(),
+                 lc.ratio, true};
+  if (progress && !progress(Stage::kGrid, 0.8)) return Status::kCancelled;
+  mesh::GridMeshResult gm = mesh::GridToHexMesh(s.grid);
+  if (gm.status != Status::kOk) {
+    s.message = gm.message;
+    return gm.status;
+  }
+  s.meshes[2] = std::move(gm.mesh);
+  return Status::kOk;
+}
+
+Status RunCore(State& s, const ProgressFn& progress) {
+  mesh::CoreResult cr = mesh::ExtractCore(s.grid, *s.bvh, StageProgress(progress, Stage::kCore));
+  if (cr.status != Status::kOk) {
+    s.message = cr.message;
+    return cr.status;
+  }
+  s.core_info = {cr.inside_cells, cr.removed_for_manifold};
+  s.meshes[3] = std::move(cr.mesh);
+  s.warnings[3] = std::move(cr.warnings);
+  return Status::kOk;
+}
+
+/** Runs one stage, turning exceptions (allocation failure, bugs) into a Status. */
+Status RunOne(State& s, Stage st, const ProgressFn& progress) {
+  try {
+    switch (st) {
+      case Stage::kRead: return RunRead(s, progress);
+      case Stage::kFeatures: return RunFeatures(s, progress);
+      case Stage::kGrid: return RunGrid(s, progress);
+      case Stage::kCore: return RunCore(s, progress);
+      default: break;
+    }
+    s.message = std::string("stage '") + StageName(st) + "' is not implemented in this build";
+    return Status::kNotImplemented;
+  } catch (const std::bad_alloc&) {
+    s.message = std::string("out of memory in stage '") + StageName(st) +
+                "' (lower --max-level or --max-cells)";
+  } catch (const std::exception& e) {
+    s.message = std::string("internal error in stage '") + StageName(st) + "': " + e.what();
+  }
+  return Status::kInternal;
+}
+
+/** Timings and warnings of the stages that are done, in stage order. */
+void Collect(State& s) {
+  s.timings.clear();
+  s.all_warnings.clear();
+  for (int i = 0; i < kStageCount; ++i) {
+    if (!s.done[i]) continue;
+    s.timings.push_back({static_cast<Stage>(i), s.seconds[i]});
+    for (const Warning& w : s.warnings[i]) s.all_warnings.push_back(w);
+  }
+}
+
+}  // namespace
+
+Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
+  State& s = *s_;
+  s.message.clear();
+  s.status = Status::kOk;
+  if (!s.loaded) {
+    s.status = Status::kEmptyInput;
+    s.message = "no model loaded";
+    return s.status;
+  }
+  for (int i = 0; i <= static_cast<int>(last) && s.status == Status::kOk; ++i) {
+    Stage st = static_cast<Stage>(i);
+    if (s.done[i] || !StageAvailable(st)) continue;
+    for (int j = i; j < kStageCount; ++j) s.done[j] = false;
+    if (progress && !progress(st, 0)) {
+      s.status = Status::kCancelled;
+      break;
+    }
+    double t0 = Now();
+    s.warnings[i].clear();
+    s.status = RunOne(s, st, progress);
+    s.seconds[i] = Now() - t0;
+    if (s.status != Status::kOk) break;
+    HexMesh& m = s.meshes[i];
+    if (m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
+    s.done[i] = true;
+    if (progress && !progress(st, 1)) s.status = Status::kCancelled;
+  }
+  if (s.status == Status::kCancelled && s.message.empty()) s.message = "cancelled";
+  Collect(s);
+  if (s.status == Status::kOk && !StageAvailable(last)) {
+    s.all_warnings.push_back(
+        {"stage_not_implemented", std::string("stage '") + StageName(last) +
+                                      "' is not implemented in this build; results end at '" +
+                                      StageName(LastDone()) + "'"});
+  }
+  return s.status;
+}
+
+Stage Pipeline::LastDone() const {
+  int last = 0;
+  for (int i = 0; i < kStageCount; ++i)
+    if (s_->done[i]) last = i;
+  return static_cast<Stage>(last);
+}
+
+Status Pipeline::LastStatus() const { return s_->status; }
+const std::string& Pipeline::LastMessage() const { return s_->message; }
+bool Pipeline::Done(Stage s) const { return s_->done[static_cast<int>(s)]; }
+const Surface& Pipeline::InputSurface() const { return s_->surface; }
+const SurfaceStats& Pipeline::InputStats() const { return s_->stats; }
+const FeatureView& Pipeline::Features() const { return s_->feature_view; }
+const HexMesh& Pipeline::MeshOf(Stage s) const { return s_->meshes[static_cast<int>(s)]; }
+std::vector<uint32_t> Pipeline::BoundaryQuadsOf(Stage s) const {
+  return mesh::BoundaryQuads(MeshOf(s));
+}
+const std::vector<StageTiming>& Pipeline::Timings() const { return s_->timings; }
+const std::vector<Warning>& Pipeline::Warnings() const { return s_->all_warnings; }
+std::string Pipeline::ReportJson() const { return pipeline::ReportJson(*s_); }
+std::string Pipeline::FeaturesVtk() const {
+  if (!s_->done[static_cast<int>(Stage::kFeatures)]) return {};
+  return features::FeaturesVtk(s_->surface, s_->features);
+}
+std::string Pipeline::FieldVtk() const {
+  if (!s_->done[static_cast<int>(Stage::kGrid)]) return {};
+  return field::FieldVtk(s_->field, &s_->grid);
+}
+
+}  // namespace hex::pipeline

@@ -1,0 +1,160 @@
+// The --report JSON. Field list and meaning: README.md, section "Report".
+#include <string>
+
+#include "core/pipeline/state.h"
+#include "core/util/json.h"
+
+namespace hex::pipeline {
+namespace {
+
+using util::JsonWriter;
+
+void WriteVec(JsonWriter& w, const std::array<double, 3>& v) {
+  w.BeginArray();
+  for (double x : v) w.Number(x);
+  w.EndArray();
+}
+
+void WriteInput(JsonWriter& w, const Pipeline::State& s) {
+  const SurfaceStats& st = s.stats;
+  w.Key("input").BeginObject();
+  w.Key("name").String(s.name);
+  w.Key("format").String(st.ascii ? "ascii" : "binary");
+  w.Key("bytes").Int(static_cast<long long>(s.bytes.size()));
+  w.Key("input_triangles").Int(st.input_triangles);
+  w.Key("triangles").Int(st.triangles);
+  w.Key("vertices").Int(st.vertices);
+  w.Key("open_edges").Int(st.open_edges);
+  w.Key("nonmanifold_edges").Int(st.nonmanifold_edges);
+  w.Key("shells").Int(st.shells);
+  w.Key("degenerate_removed").Int(st.degenerate_removed);
+  w.Key("duplicates_removed").Int(st.duplicates_removed);
+  w.Key("flipped").Int(st.flipped);
+  w.Key("volume").Number(st.volume);
+  w.Key("bbox").BeginObject();
+  w.Key("min");
+  WriteVec(w, st.bbox.min);
+  w.Key("max");
+  WriteVec(w, st.bbox.max);
+  w.EndObject();
+  w.EndObject();
+}
+
+void WriteQuality(JsonWriter& w, const quality::QualitySummary& q) {
+  w.Key("quality").BeginObject();
+  w.Key("min_scaled_jacobian").Number(q.min_scaled_jacobian);
+  w.Key("mean_scaled_jacobian").Number(q.mean_scaled_jacobian);
+  w.Key("inverted").Int(q.inverted);
+  w.Key("condition_in_1_2_fraction").Number(q.condition_in_1_2_fraction);
+  w.Key("max_condition").Number(q.max_condition);
+  w.Key("sj_histogram").BeginArray();
+  for (std::size_t c : q.sj_histogram) w.Int(static_cast<long long>(c));
+  w.EndArray();
+  w.EndObject();
+}
+
+void WriteMesh(JsonWriter& w, const HexMesh& m) {
+  w.Key("mesh").BeginObject();
+  w.Key("nodes").Int(m.NodeCount());
+  w.Key("hexes").Int(m.HexCount());
+  std::vector<long long> per_level;
+  for (uint8_t l : m.level) {
+    if (l >= per_level.size()) per_level.resize(l + 1, 0);
+    ++per_level[l];
+  }
+  w.Key("hexes_per_level").BeginArray();
+  for (long long c : per_level) w.Int(c);
+  w.EndArray();
+  w.EndObject();
+}
+
+void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
+  if (s.done[static_cast<int>(Stage::kFeatures)]) {
+    const FeatureView& f = s.feature_view;
+    w.Key("features").BeginObject();
+    w.Key("surfaces").Int(f.surfaces);
+    w.Key("curves").Int(f.curve_offsets.empty() ? 0 : f.curve_offsets.size() - 1);
+    w.Key("corners").Int(f.corners.size() / 3);
+    w.Key("feature_edges").Int(f.feature_edges);
+    w.EndObject();
+  }
+  if (s.done[static_cast<int>(Stage::kGrid)]) {
+    const GridInfo& g = s.grid_info;
+    w.Key("grid").BeginObject();
+    w.Key("kind").String(g.uniform ? "uniform" : "adaptive");
+    w.Key("level").Int(g.level);
+    w.Key("coarse_size").Number(g.coarse_size);
+    w.Key("cell_size").Number(g.cell_size);
+    w.Key("coarse_dims").BeginArray();
+    for (int32_t d : g.dims) w.Int(d);
+    w.EndArray();
+    w.Key("cells").Int(g.cells);
+    w.Key("marked_ratio").Number(g.marked_ratio);
+    w.EndObject();
+  }
+  if (s.done[static_cast<int>(Stage::kCore)]) {
+    w.Key("core").BeginObject();
+    w.Key("inside_cells").Int(s.core_info.inside_cells);
+    w.Key("removed_for_manifold").Int(s.core_info.removed_for_manifold);
+    w.EndObject();
+  }
+}
+
+void WriteStages(JsonWriter& w, const Pipeline::State& s) {
+  w.Key("stages").BeginArray();
+  for (const StageTiming& t : s.timings) {
+    w.BeginObject();
+    w.Key("name").String(StageName(t.stage));
+    w.Key("seconds").Number(t.seconds);
+    w.EndObject();
+  }
+  w.EndArray();
+  w.Key("stages_available").BeginObject();
+  for (int i = 0; i < kStageCount; ++i)
+    w.Key(StageName(static_cast<Stage>(i))).Bool(StageAvailable(static_cast<Stage>(i)));
+  w.EndObject();
+}
+
+void WriteOptions(JsonWriter& w, const Pipeline::State& s) {
+  w.Key("options").Raw(OptionsJson(s.options));
+  w.Key("unused_options").BeginArray();
+  for (const OptionInfo& o : OptionTable()) {
+    Stage st;
+    if (ParseStage(o.used_by, &st) && !StageAvailable(st)) w.String(o.name);
+  }
+  w.EndArray();
+}
+
+}  // namespace
+
+std::string ReportJson(const Pipeline::State& s) {
+  JsonWriter w;
+  w.BeginObject();
+  w.Key("hexmesh_version").String("0.1.0");
+  w.Key("status").String(StatusName(s.status));
+  if (s.status != Status::kOk) w.Key("message").String(s.message);
+  if (s.done[0]) WriteInput(w, s);
+  WriteOptions(w, s);
+  WriteStages(w, s);
+  WriteStageInfo(w, s);
+  int last = -1;
+  for (int i = 0; i < kStageCount; ++i)
+    if (s.done[i] && s.meshes[i].HexCount() > 0) last = i;
+  w.Key("output_stage");
+  if (last >= 0) {
+    w.String(StageName(static_cast<Stage>(last)));
+    WriteMesh(w, s.meshes[last]);
+    WriteQuality(w, s.quality[last]);
+  } else {
+    w.Null();
+  }
+  w.Key("warnings").BeginArray();
+  for (const Warning& x : s.all_warnings) {
+    w.BeginObject().Key("code").String(x.code).Key("message").String(x.message).EndObject();
+  }
+  w.EndArray();
+  w.EndObject();
+  return w.str();
+}
+
+}  // namespace hex::pipeline

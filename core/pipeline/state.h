@@ -1,0 +1,63 @@
+// Internal: what the pipeline object keeps between stages. Only pipeline.cpp and
+// report.cpp include this.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/features/features.h"
+#include "core/field/field.h"
+#include "core/geometry/bvh.h"
+#include "core/grid/grid.h"
+#include "core/pipeline/pipeline.h"
+#include "core/quality/hex_quality.h"
+
+namespace hex::pipeline {
+
+struct GridInfo {
+  int level = 0;                 ///< uniform level used
+  double coarse_size = 0;        ///< level-0 cell edge
+  double cell_size = 0;          ///< leaf edge
+  std::array<int32_t, 3> dims{}; ///< level-0 cells per axis
+  std::size_t cells = 0;
+  double marked_ratio = 0;       ///< refinement field's marked / all at the chosen level
+  bool uniform = true;
+};
+
+struct CoreInfo {
+  std::size_t inside_cells = 0;
+  std::size_t removed_for_manifold = 0;
+};
+
+struct Pipeline::State {
+  MeshOptions options;
+  std::string name;
+  std::vector<uint8_t> bytes;
+  bool loaded = false;
+  std::array<bool, kStageCount> done{};
+  Status status = Status::kOk;
+  std::string message;
+
+  Surface surface;
+  SurfaceStats stats;
+  std::unique_ptr<geometry::Bvh> bvh;
+  features::Features features;
+  FeatureView feature_view;
+  field::RefinementField field;
+  GridInfo grid_info;
+  grid::Grid grid;
+  CoreInfo core_info;
+  std::array<HexMesh, kStageCount> meshes;
+  std::array<quality::QualitySummary, kStageCount> quality;
+  std::array<double, kStageCount> seconds{};
+  std::array<std::vector<Warning>, kStageCount> warnings;  ///< per stage
+  std::vector<StageTiming> timings;                        ///< of the current results
+  std::vector<Warning> all_warnings;                       ///< flattened, stage order
+};
+
+/// The report JSON of the current state (README documents the fields).
+std::string ReportJson(const Pipeline::State& s);
+
+}  // namespace hex::pipeline

@@ -1,0 +1,87 @@
+// Test helpers: small closed surfaces generated in code (no file I/O), with adjacency.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <map>
+#include <utility>
+#include <vector>
+
+#include "core/types.h"
+
+namespace hex::testing {
+
+/** Fills Surface::neighbors and shell (single shell per connected set) by brute force. */
+inline void FinishSurface(Surface* s) {
+  std::size_t nt = s->TriangleCount();
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
+  for (uint32_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = s->triangles[3 * t + k], b = s->triangles[3 * t + (k + 1) % 3];
+      edges[{std::min(a, b), std::max(a, b)}].push_back(t);
+    }
+  s->neighbors.assign(3 * nt, Surface::kOpenEdge);
+  for (uint32_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = s->triangles[3 * t + k], b = s->triangles[3 * t + (k + 1) % 3];
+      const auto& ts = edges[{std::min(a, b), std::max(a, b)}];
+      if (ts.size() == 2) s->neighbors[3 * t + k] = static_cast<int32_t>(ts[0] == t ? ts[1] : ts[0]);
+      if (ts.size() > 2) s->neighbors[3 * t + k] = Surface::kNonManifoldEdge;
+    }
+  s->source.resize(nt);
+  for (uint32_t t = 0; t < nt; ++t) s->source[t] = t;
+  s->shell.assign(nt, 0);
+}
+
+/** Appends another surface's vertices and triangles (as a separate shell). */
+inline void Append(Surface* s, const Surface& o) {
+  uint32_t base = static_cast<uint32_t>(s->VertexCount());
+  s->positions.insert(s->positions.end(), o.positions.begin(), o.positions.end());
+  for (uint32_t v : o.triangles) s->triangles.push_back(v + base);
+}
+
+/** Axis-aligned box [lo, hi], 12 outward triangles. */
+inline Surface Box(std::array<double, 3> lo, std::array<double, 3> hi) {
+  Surface s;
+  for (int c = 0; c < 8; ++c) {
+    s.positions.push_back(c & 1 ? hi[0] : lo[0]);
+    s.positions.push_back(c & 2 ? hi[1] : lo[1]);
+    s.positions.push_back(c & 4 ? hi[2] : lo[2]);
+  }
+  // Corner bit index: x = 1, y = 2, z = 4. Quads counter-clockwise seen from outside.
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {1, 3, 7, 5}, {0, 4, 6, 2}};
+  for (const auto& q : quads) {
+    s.triangles.insert(s.triangles.end(), {uint32_t(q[0]), uint32_t(q[1]), uint32_t(q[2])});
+    s.triangles.insert(s.triangles.end(), {uint32_t(q[0]), uint32_t(q[2]), uint32_t(q[3])});
+  }
+  return s;
+}
+
+/** UV sphere with outward triangles (poles as single vertices). */
+inline Surface Sphere(std::array<double, 3> c, double r, int nu = 24, int nv = 12) {
+  Surface s;
+  auto add = [&](double x, double y, double z) {
+    s.positions.insert(s.positions.end(), {c[0] + r * x, c[1] + r * y, c[2] + r * z});
+  };
+  add(0, 0, -1);
+  for (int j = 1; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      double th = M_PI * j / nv - M_PI / 2, ph = 2 * M_PI * i / nu;
+      add(std::cos(th) * std::cos(ph), std::cos(th) * std::sin(ph), std::sin(th));
+    }
+  add(0, 0, 1);
+  uint32_t top = static_cast<uint32_t>(s.VertexCount() - 1);
+  auto ring = [&](int j, int i) { return uint32_t(1 + (j - 1) * nu + (i % nu)); };
+  for (int i = 0; i < nu; ++i) s.triangles.insert(s.triangles.end(), {0u, ring(1, i + 1), ring(1, i)});
+  for (int j = 1; j + 1 < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      s.triangles.insert(s.triangles.end(), {ring(j, i), ring(j, i + 1), ring(j + 1, i + 1)});
+      s.triangles.insert(s.triangles.end(), {ring(j, i), ring(j + 1, i + 1), ring(j + 1, i)});
+    }
+  for (int i = 0; i < nu; ++i)
+    s.triangles.insert(s.triangles.end(), {top, ring(nv - 1, i), ring(nv - 1, i + 1)});
+  return s;
+}
+
+}  // namespace hex::testing

@@ -1,0 +1,131 @@
+#include <gtest/gtest.h>
+
+#include <map>
+#include <random>
+
+#include "common/shapes.h"
+#include "core/geometry/bvh.h"
+#include "core/grid/grid.h"
+#include "core/mesh/core_mesh.h"
+#include "core/mesh/hex_topology.h"
+#include "core/quality/hex_quality.h"
+
+namespace hex {
+namespace {
+
+Box3 BoundsOf(const Surface& s) {
+  Box3 b;
+  for (std::size_t v = 0; v < s.VertexCount(); ++v)
+    for (int a = 0; a < 3; ++a) {
+      b.min[a] = std::min(b.min[a], s.positions[3 * v + a]);
+      b.max[a] = std::max(b.max[a], s.positions[3 * v + a]);
+    }
+  return b;
+}
+
+/** Every boundary edge is used by exactly two boundary quads, once in each direction. */
+void ExpectClosedManifold(const std::vector<uint32_t>& quads) {
+  std::map<std::pair<uint32_t, uint32_t>, int> directed;
+  for (std::size_t q = 0; q < quads.size() / 4; ++q)
+    for (int k = 0; k < 4; ++k) ++directed[{quads[4 * q + k], quads[4 * q + (k + 1) % 4]}];
+  for (const auto& [e, n] : directed) {
+    ASSERT_EQ(n, 1) << "directed edge " << e.first << "-" << e.second;
+    ASSERT_EQ(directed.count({e.second, e.first}), 1u) << "edge used once";
+  }
+}
+
+TEST(GridTest, CoarseGridCoversBoxWithMargin) {
+  Box3 b;
+  b.min = {0.1, 0.1, 0.1};
+  b.max = {2.9, 1.0, 0.5};
+  grid::Grid g = grid::CoarseGrid(b, 1.0);
+  EXPECT_EQ(g.dims[0], 4);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_LE(g.origin[a], b.min[a] - 0.25);
+    EXPECT_GE(g.origin[a] + g.dims[a] * g.coarse_size, b.max[a] + 0.25);
+  }
+  grid::Grid u = grid::UniformGrid(g, 2);
+  EXPECT_EQ(u.cells.size(), static_cast<std::size_t>(grid::UniformCellCount(g, 2)));
+  EXPECT_NEAR(u.CellSize(2), 1.0 / 9, 1e-15);
+}
+
+TEST(CoreMeshTest, BoxGivesExactCellCountAndPerfectQuality) {
+  Surface s = testing::Box({0.1, 0.1, 0.1}, {2.9, 2.9, 2.9});
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 1.0), 1);
+  mesh::CoreResult r = mesh::ExtractCore(g, bvh);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  // Cells [-0.5 + i/3, -0.5 + (i+1)/3] inside [0.1, 2.9] for i = 2..9: 8 per axis.
+  EXPECT_EQ(r.mesh.HexCount(), 512u);
+  EXPECT_EQ(r.mesh.NodeCount(), 729u);
+  EXPECT_EQ(r.removed_for_manifold, 0u);
+  std::vector<uint32_t> quads = mesh::BoundaryQuads(r.mesh);
+  EXPECT_EQ(quads.size() / 4, 6u * 64u);
+  ExpectClosedManifold(quads);
+  std::vector<float> sj;
+  quality::QualitySummary q = quality::Summarize(r.mesh, &sj);
+  EXPECT_NEAR(q.min_scaled_jacobian, 1.0, 1e-12);
+}
+
+TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
+  Box3 b;
+  b.min = {0, 0, 0};
+  b.max = {1, 1, 1};
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(b, 0.5), 1);
+  mesh::GridMeshResult r = mesh::GridToHexMesh(g);
+  ASSERT_EQ(r.status, Status::kOk);
+  std::size_t n = 9;  // 3 coarse cells of 3 per axis
+  EXPECT_EQ(r.mesh.HexCount(), n * n * n);
+  EXPECT_EQ(r.mesh.NodeCount(), (n + 1) * (n + 1) * (n + 1));
+  ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+}
+
+TEST(CoreMeshTest, MixedLevelGridIsRefusedNotFaked) {
+  Box3 b;
+  b.min = {0, 0, 0};
+  b.max = {1, 1, 1};
+  grid::Grid g = grid::CoarseGrid(b, 0.5);
+  g.cells[0].level = 1;
+  EXPECT_EQ(mesh::GridToHexMesh(g).status, Status::kNotImplemented);
+}
+
+// Property: a union of random overlapping spheres gives many edge- and vertex-touching cell
+// configurations; after cleanup the core boundary must be a closed, oriented 2-manifold.
+TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> pos(0.0, 1.0), rad(0.12, 0.3);
+  std::size_t total_removed = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    Surface s;
+    for (int k = 0; k < 8; ++k) testing::Append(&s, testing::Sphere({pos(rng), pos(rng), pos(rng)}, rad(rng)));
+    testing::FinishSurface(&s);
+    geometry::Bvh bvh(s);
+    grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.25), 1);
+    mesh::CoreResult r = mesh::ExtractCore(g, bvh);
+    ASSERT_EQ(r.status, Status::kOk) << r.message;
+    ASSERT_GT(r.mesh.HexCount(), 0u);
+    ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+    // Every kept cell's corners are inside the union.
+    for (std::size_t v = 0; v < r.mesh.NodeCount(); ++v) {
+      geometry::Vec3 p{r.mesh.positions[3 * v], r.mesh.positions[3 * v + 1], r.mesh.positions[3 * v + 2]};
+      ASSERT_TRUE(bvh.Inside(p));
+    }
+    total_removed += r.removed_for_manifold;
+  }
+  EXPECT_GT(total_removed, 0u) << "the random trials should exercise the cleanup";
+}
+
+TEST(CoreMeshTest, CancelStopsTheStage) {
+  Surface s = testing::Sphere({0, 0, 0}, 1);
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.5), 1);
+  int calls = 0;
+  mesh::CoreResult r = mesh::ExtractCore(g, bvh, [&](double) { return ++calls < 3; });
+  EXPECT_EQ(r.status, Status::kCancelled);
+  EXPECT_EQ(r.mesh.HexCount(), 0u);
+}
+
+}  // namespace
+}  // namespace hex

@@ -1,0 +1,10 @@
+add_executable(hexmesh hexmesh_cli.cpp)
+target_link_libraries(hexmesh PRIVATE hexmesh_core)
+
+add_executable(hexmesh_bench_stl bench_stl.cpp)
+target_link_libraries(hexmesh_bench_stl PRIVATE hexmesh_core)
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_bvh.cpp)
+  add_executable(hexmesh_bench_bvh bench_bvh.cpp)
+  target_link_libraries(hexmesh_bench_bvh PRIVATE hexmesh_core)
+endif()
