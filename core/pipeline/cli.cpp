@@ -118,11 +118,8 @@ int Fail(const CliIo& io, int code, const std::string& message) {
 
 /** Writes the requested outputs of a successful run; exit status. */
 int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
+  // A stage this build lacks falls back to the last one done (the pipeline's warning says so).
   Stage out = StageAvailable(c.stage) ? c.stage : p.LastDone();
-  if (out != c.stage && !c.quiet) {
-    io.err(std::string("hexmesh: warning: stage '") + StageName(c.stage) +
-           "' is not implemented yet; writing the '" + StageName(out) + "' mesh\n");
-  }
   io::MeshFormat f;
   io::FormatFromPath(c.output, &f);
   std::string error;
@@ -187,7 +184,8 @@ int RunCommandLine(const std::vector<std::string>& args, const CliIo& io) {
   Pipeline p;
   if (p.SetOptions(c.options, &error) != Status::kOk) return Fail(io, 2, error);
   ProgressFn progress = StderrProgress(io, c.quiet);
-  Status st = p.Load(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), c.input);
+  Status st =
+      p.Load(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), c.input, progress);
   if (st == Status::kOk) st = p.RunTo(c.stage, progress);
   if (st != Status::kOk) return Fail(io, ExitCode(st), p.LastMessage());
   if (!c.quiet) {

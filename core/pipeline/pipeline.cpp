@@ -87,12 +87,13 @@ Status Pipeline::SetOptions(const MeshOptions& options, std::string* message) {
 
 const MeshOptions& Pipeline::Options() const { return s_->options; }
 
-Status Pipeline::Load(const uint8_t* bytes, std::size_t n, const std::string& name) {
+Status Pipeline::Load(const uint8_t* bytes, std::size_t n, const std::string& name,
+                      const ProgressFn& progress) {
   s_->bytes.assign(bytes, bytes + n);
   s_->name = name;
   s_->loaded = true;
   s_->done.fill(false);
-  Status st = RunTo(Stage::kRead);
+  Status st = RunTo(Stage::kRead, progress);
   if (st != Status::kOk) {
     s_->loaded = false;
     s_->bytes.clear();

@@ -58,7 +58,8 @@ class Pipeline {
 
   /// Takes an STL's bytes (copied) and a display name for messages; runs the read stage.
   /// Returns the read status; on error the previous model is dropped.
-  Status Load(const uint8_t* bytes, std::size_t n, const std::string& name);
+  Status Load(const uint8_t* bytes, std::size_t n, const std::string& name,
+              const ProgressFn& progress = nullptr);
 
   /// Runs every stage up to and including `last` that is not already up to date.
   /// kNotImplemented for a stage this core does not have; kCancelled when progress

@@ -20,9 +20,10 @@ using HexPoints = std::array<std::array<double, 3>, 8>;  ///< VTK_HEXAHEDRON ord
 /// judge counts such cells as 0 too).
 double ScaledJacobian(const HexPoints& p);
 
-/// Verdict hex condition: maximum over the 8 corners and the centre of
-/// kappa(A) / 3 = |A|_F |A^-1|_F / 3; 1 for a cube, grows without bound as the cell
-/// degenerates. A singular corner gives +infinity (Verdict: DBL_MAX).
+/// Verdict hex condition (as VTK 9.1 computes it): maximum over the 8 corners (not the
+/// centre) of kappa(A) / 3 = |A|_F |A^-1|_F / 3; 1 for a cube, grows without bound as the
+/// cell degenerates. A corner with determinant <= 1e-30 gives +infinity (Verdict returns
+/// its DBL_MAX sentinel there; the report writes null).
 double Condition(const HexPoints& p);
 
 /// Knupp's algebraic shape metric f = 8 / sum_k kappa(T_k)/3 over the 8 corner matrices
