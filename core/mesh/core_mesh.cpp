@@ -1,6 +1,7 @@
 #include "core/mesh/core_mesh.h"
 
 #include <algorithm>
+#include <cmath>
 #include <array>
 #include <deque>
 #include <unordered_map>
@@ -163,19 +164,93 @@ std::size_t MakeManifold(const Lattice& lat, std::vector<uint8_t>* keep) {
   return removed;
 }
 
-/** Inside flag per lattice node; nodes outside the surface's box are outside. */
-bool ClassifyNodes(const Lattice& lat, const geometry::Bvh& bvh, const FractionFn& progress,
+/** near[c] = 1 when cell c (closed box) overlaps a triangle: candidates from the triangles'
+ *  bounding boxes, confirmed by the exact box-triangle test. */
+std::vector<uint8_t> NearSurfaceCells(const Lattice& lat, const Surface& s,
+                                      const geometry::Bvh& bvh) {
+  std::vector<uint8_t> near(static_cast<std::size_t>(lat.CellCount()), 0);
+  for (std::size_t t = 0; t < s.TriangleCount(); ++t) {
+    std::array<int64_t, 3> lo, hi;
+    for (int a = 0; a < 3; ++a) {
+      double mn = 1e300, mx = -1e300;
+      for (int c = 0; c < 3; ++c) {
+        double x = s.positions[3 * s.triangles[3 * t + c] + a];
+        mn = std::min(mn, x), mx = std::max(mx, x);
+      }
+      // Closed boxes: a triangle on a cell face touches the cells on both sides.
+      double eps = 1e-9 * lat.h;
+      lo[a] = std::clamp<int64_t>(static_cast<int64_t>(std::floor((mn - eps - lat.origin[a]) / lat.h)), 0, lat.n[a] - 1);
+      hi[a] = std::clamp<int64_t>(static_cast<int64_t>(std::floor((mx + eps - lat.origin[a]) / lat.h)), 0, lat.n[a] - 1);
+    }
+    for (int64_t k = lo[2]; k <= hi[2]; ++k)
+      for (int64_t j = lo[1]; j <= hi[1]; ++j)
+        for (int64_t i = lo[0]; i <= hi[0]; ++i) near[lat.Cell(i, j, k)] = 1;
+  }
+  for (int64_t k = 0; k < lat.n[2]; ++k)
+    for (int64_t j = 0; j < lat.n[1]; ++j)
+      for (int64_t i = 0; i < lat.n[0]; ++i) {
+        uint8_t& c = near[lat.Cell(i, j, k)];
+        if (!c) continue;
+        Box3 b;
+        geometry::Vec3 p = lat.NodePoint(i, j, k);
+        for (int a = 0; a < 3; ++a) b.min[a] = p[a], b.max[a] = p[a] + lat.h;
+        c = bvh.BoxOverlapsAny(b) ? 1 : 0;
+      }
+  return near;
+}
+
+/** Marks the nodes of near cells (2 = "evaluate this node itself"). */
+std::vector<uint8_t> NearNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell) {
+  std::vector<uint8_t> near(static_cast<std::size_t>(lat.NodeCount()), 0);
+  for (int64_t k = 0; k < lat.n[2]; ++k)
+    for (int64_t j = 0; j < lat.n[1]; ++j)
+      for (int64_t i = 0; i < lat.n[0]; ++i)
+        if (near_cell[lat.Cell(i, j, k)])
+          for (int64_t v : CellNodes(lat, i, j, k)) near[v] = 1;
+  return near;
+}
+
+/** Gives every node of the far region containing `seed` the status `in` (edges between
+ *  far nodes cross no surface: every cell around them is surface-free). */
+void FloodFar(const Lattice& lat, int64_t seed, uint8_t in, const std::vector<uint8_t>& near,
+              std::vector<uint8_t>* status) {
+  std::vector<int64_t> stack = {seed};
+  (*status)[seed] = in;
+  const int64_t sx = 1, sy = lat.n[0] + 1, sz = (lat.n[0] + 1) * (lat.n[1] + 1);
+  while (!stack.empty()) {
+    int64_t v = stack.back();
+    stack.pop_back();
+    int64_t i = v % sy, j = (v / sy) % (lat.n[1] + 1), k = v / sz;
+    const int64_t steps[6] = {-sx, sx, -sy, sy, -sz, sz};
+    const bool ok[6] = {i > 0, i < lat.n[0], j > 0, j < lat.n[1], k > 0, k < lat.n[2]};
+    for (int d = 0; d < 6; ++d) {
+      int64_t w = v + steps[d];
+      if (!ok[d] || near[w] || (*status)[w] != 255) continue;
+      (*status)[w] = in;
+      stack.push_back(w);
+    }
+  }
+}
+
+/** Inside flag per lattice node: near nodes by their own winding number, far regions by
+ *  one evaluation each. False when cancelled. */
+bool ClassifyNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell,
+                   const geometry::Bvh& bvh, const FractionFn& progress,
                    std::vector<uint8_t>* inside) {
-  Box3 box = bvh.Bounds();
-  inside->assign(static_cast<std::size_t>(lat.NodeCount()), 0);
+  std::vector<uint8_t> near = NearNodes(lat, near_cell);
+  inside->assign(static_cast<std::size_t>(lat.NodeCount()), 255);
   for (int64_t k = 0; k <= lat.n[2]; ++k) {
     if (progress && !progress(0.8 * k / double(lat.n[2] + 1))) return false;
     for (int64_t j = 0; j <= lat.n[1]; ++j)
       for (int64_t i = 0; i <= lat.n[0]; ++i) {
-        geometry::Vec3 p = lat.NodePoint(i, j, k);
-        bool in_box = true;
-        for (int a = 0; a < 3; ++a) in_box &= p[a] >= box.min[a] && p[a] <= box.max[a];
-        if (in_box && bvh.Inside(p)) (*inside)[lat.Node(i, j, k)] = 1;
+        int64_t v = lat.Node(i, j, k);
+        if ((*inside)[v] != 255) continue;
+        uint8_t in = bvh.Inside(lat.NodePoint(i, j, k)) ? 1 : 0;
+        if (near[v]) {
+          (*inside)[v] = in;
+        } else {
+          FloodFar(lat, v, in, near, inside);
+        }
       }
   }
   return true;
@@ -195,7 +270,7 @@ GridMeshResult GridToHexMesh(const grid::Grid& grid) {
   return r;
 }
 
-CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
+CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geometry::Bvh& bvh,
                        const FractionFn& progress) {
   CoreResult r;
   Lattice lat;
@@ -203,8 +278,9 @@ CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
     r.status = Status::kNotImplemented;
     return r;
   }
+  std::vector<uint8_t> near_cell = NearSurfaceCells(lat, surface, bvh);
   std::vector<uint8_t> node_in;
-  if (!ClassifyNodes(lat, bvh, progress, &node_in)) {
+  if (!ClassifyNodes(lat, near_cell, bvh, progress, &node_in)) {
     r.status = Status::kCancelled;
     r.message = "cancelled while classifying grid nodes";
     return r;
@@ -218,7 +294,7 @@ CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
         if (!all_in) continue;
         geometry::Vec3 c = lat.NodePoint(i, j, k);
         for (double& x : c) x += 0.5 * lat.h;
-        if (bvh.Inside(c)) keep[lat.Cell(i, j, k)] = 1;
+        if (!near_cell[lat.Cell(i, j, k)] || bvh.Inside(c)) keep[lat.Cell(i, j, k)] = 1;
       }
   if (progress && !progress(0.9)) {
     r.status = Status::kCancelled;

@@ -40,9 +40,13 @@ struct CoreResult {
 /// the solid (generalised winding number >= 0.5), then cells removed until the boundary is a
 /// 2-manifold (no two kept cells meet only along an edge or at a vertex, and no two empty
 /// regions touch that way), so the matching stage gets a clean quad surface.
+/// Only nodes of cells near the surface (overlapping a triangle's bounding box) are
+/// classified one by one; the others take the status of their connected region (flood fill
+/// through surface-free cells), one winding-number evaluation per region.
 /// kNotImplemented for mixed-level grids; kCancelled if progress returned false; kEmptyInput
 /// when no cell is inside (grid too coarse for the model: message says so).
-CoreResult ExtractCore(const grid::Grid& grid, const geometry::Bvh& bvh,
+/// `bvh` must be built from `surface`.
+CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geometry::Bvh& bvh,
                        const FractionFn& progress = nullptr);
 
 /// Boundary faces of a hex mesh: faces used by one hex, as 4 node ids each, oriented

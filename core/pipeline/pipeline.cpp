@@ -187,7 +187,7 @@ Status RunGrid(State& s, const ProgressFn& progress) {
 }
 
 Status RunCore(State& s, const ProgressFn& progress) {
-  mesh::CoreResult cr = mesh::ExtractCore(s.grid, *s.bvh, StageProgress(progress, Stage::kCore));
+  mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageProgress(progress, Stage::kCore));
   if (cr.status != Status::kOk) {
     s.message = cr.message;
     return cr.status;

@@ -54,7 +54,7 @@ TEST(CoreMeshTest, BoxGivesExactCellCountAndPerfectQuality) {
   testing::FinishSurface(&s);
   geometry::Bvh bvh(s);
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 1.0), 1);
-  mesh::CoreResult r = mesh::ExtractCore(g, bvh);
+  mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
   // Cells [-0.5 + i/3, -0.5 + (i+1)/3] inside [0.1, 2.9] for i = 2..9: 8 per axis.
   EXPECT_EQ(r.mesh.HexCount(), 512u);
@@ -102,7 +102,7 @@ TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
     testing::FinishSurface(&s);
     geometry::Bvh bvh(s);
     grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.25), 1);
-    mesh::CoreResult r = mesh::ExtractCore(g, bvh);
+    mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
     ASSERT_EQ(r.status, Status::kOk) << r.message;
     ASSERT_GT(r.mesh.HexCount(), 0u);
     ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
@@ -122,7 +122,7 @@ TEST(CoreMeshTest, CancelStopsTheStage) {
   geometry::Bvh bvh(s);
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.5), 1);
   int calls = 0;
-  mesh::CoreResult r = mesh::ExtractCore(g, bvh, [&](double) { return ++calls < 3; });
+  mesh::CoreResult r = mesh::ExtractCore(g, s, bvh, [&](double) { return ++calls < 3; });
   EXPECT_EQ(r.status, Status::kCancelled);
   EXPECT_EQ(r.mesh.HexCount(), 0u);
 }
