@@ -33,6 +33,15 @@ struct StlReadResult {
 ///    not an STL at all, no triangles;
 ///  - kTooLarge: more than options.max_triangles triangles.
 /// Facet normals in the file are ignored (orientation comes from vertex order).
+///
+/// Details: triangle indices in messages are 0-based; ASCII numbers are converted with
+/// strtof on a copied token (one rounding to float32, the same natively and in WASM;
+/// assumes the "C" locale); "facet" without "normal", a missing final "endsolid" and NUL
+/// padding at the end are accepted. Warnings (codes): "binary_solid_header" (binary file
+/// whose header starts with "solid"), "missing_endsolid". A damaged binary file whose
+/// header starts with "solid" is reported as a binary size mismatch. Memory is bounded by
+/// the input size: the binary count is checked against the byte length (and the limit)
+/// before anything is allocated. std::bad_alloc becomes kInternal.
 StlReadResult ReadStl(const uint8_t* bytes, std::size_t n, const StlReadOptions& options = {});
 
 /// Reads the whole file at `path` and parses it with ReadStl. A missing or unreadable file

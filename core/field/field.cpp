@@ -1,0 +1,240 @@
+// Building the refinement field (paper section 2.2): curvature source points,
+// thickness samples, sizing spec. Marking cells with it is in mark.cpp.
+#include "core/field/field.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <utility>
+
+namespace hex::field {
+namespace {
+
+using geometry::Vec3;
+constexpr double kPi = 3.14159265358979323846;
+
+Vec3 Point(const Surface& s, uint32_t v) {
+  return {s.positions[3 * v], s.positions[3 * v + 1], s.positions[3 * v + 2]};
+}
+Vec3 Sub(const Vec3& a, const Vec3& b) {
+  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+}
+double Dot(const Vec3& a, const Vec3& b) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+double Length(const Vec3& a) { return std::sqrt(Dot(a, a)); }
+Vec3 Cross(const Vec3& u, const Vec3& w) {
+  return {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
+          u[0] * w[1] - u[1] * w[0]};
+}
+
+/** Unnormalised normal (twice the area) of triangle t. */
+Vec3 AreaNormal(const Surface& s, std::size_t t) {
+  Vec3 a = Point(s, s.triangles[3 * t]);
+  return Cross(Sub(Point(s, s.triangles[3 * t + 1]), a),
+               Sub(Point(s, s.triangles[3 * t + 2]), a));
+}
+
+Vec3 Unit(const Vec3& v) {
+  double l = Length(v);
+  return l > 0 ? Vec3{v[0] / l, v[1] / l, v[2] / l} : Vec3{0, 0, 0};
+}
+
+/** Shortest of the edges of triangles t and u. */
+double ShortestEdge(const Surface& s, std::size_t t, std::size_t u) {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t tri : {t, u})
+    for (int k = 0; k < 3; ++k)
+      best = std::min(
+          best, Length(Sub(Point(s, s.triangles[3 * tri + k]),
+                           Point(s, s.triangles[3 * tri + (k + 1) % 3]))));
+  return best;
+}
+
+/** Curvature source points (see field.h): vertex sources, then edge sources. */
+std::vector<double> CurvatureSources(const Surface& s,
+                                     const features::Features& f,
+                                     double eps_deg) {
+  const std::size_t nt = s.TriangleCount();
+  std::vector<Vec3> normals(nt);
+  for (std::size_t t = 0; t < nt; ++t) normals[t] = Unit(AreaNormal(s, t));
+  const double cos_eps = std::cos(eps_deg * kPi / 180.0);
+  std::vector<uint8_t> on_cl(s.VertexCount(), 0),
+      vertex_source(s.VertexCount(), 0);
+  for (uint32_t v : f.edges) on_cl[v] = 1;
+  std::vector<double> edge_points;
+  for (std::size_t t = 0; t < nt; ++t) {
+    for (int k = 0; k < 3; ++k) {
+      int32_t n = s.neighbors[3 * t + k];
+      if (n < 0 || static_cast<std::size_t>(n) <= t) continue;
+      if (f.surface_id[t] != f.surface_id[n])
+        continue;  // a CL, not an interior edge
+      if (Dot(normals[t], normals[n]) >= cos_eps) continue;
+      uint32_t a = s.triangles[3 * t + k], b = s.triangles[3 * t + (k + 1) % 3];
+      if (!on_cl[a] && !on_cl[b]) {
+        vertex_source[a] = vertex_source[b] = 1;
+        continue;
+      }
+      Vec3 pa = Point(s, a), d = Sub(Point(s, b), pa);
+      double shortest = ShortestEdge(s, t, n);
+      long count =
+          shortest > 0 ? std::max(1L, std::lround(Length(d) / shortest)) : 1;
+      for (long i = 0; i < count; ++i) {
+        double u = (i + 0.5) / count;
+        for (int c = 0; c < 3; ++c) edge_points.push_back(pa[c] + u * d[c]);
+      }
+    }
+  }
+  std::vector<double> points;
+  for (uint32_t v = 0; v < s.VertexCount(); ++v)
+    if (vertex_source[v])
+      for (int c = 0; c < 3; ++c) points.push_back(s.positions[3 * v + c]);
+  points.insert(points.end(), edge_points.begin(), edge_points.end());
+  return points;
+}
+
+/** Distance along -normal from the centroid of t to where the ray leaves the
+ * solid, inf when it never does. Crossings are counted (entering another shell
+ * raises the depth, leaving lowers it), so overlapping shells (a union) measure
+ * their combined thickness. */
+double InwardThickness(const Surface& s, const geometry::Bvh& bvh,
+                       std::size_t t, const Vec3& centroid, const Vec3& normal,
+                       double t_min) {
+  const Vec3 dir = {-normal[0], -normal[1], -normal[2]};
+  int depth = 1;
+  double from = t_min;
+  for (int crossing = 0; crossing < 32; ++crossing) {
+    geometry::RayHit hit = bvh.FirstHit(centroid, dir, from);
+    if (hit.triangle < 0) break;
+    if (static_cast<std::size_t>(hit.triangle) != t)
+      depth += Dot(AreaNormal(s, hit.triangle), dir) > 0 ? -1 : 1;
+    if (depth <= 0) return hit.t;
+    from = hit.t + t_min;
+  }
+  return std::numeric_limits<double>::infinity();
+}
+
+/** Thickness samples at (every k-th) triangle centroid. */
+void ThicknessSamples(const Surface& s, const features::Features& f,
+                      const geometry::Bvh& bvh, const FieldOptions& o,
+                      double diagonal, RefinementField* field) {
+  const std::size_t nt = s.TriangleCount();
+  const std::size_t limit = std::max<std::size_t>(1, o.max_thickness_samples);
+  const std::size_t stride = (nt + limit - 1) / limit;
+  const double t_min = 1e-9 * diagonal;
+  for (std::size_t t = 0; t < nt; t += std::max<std::size_t>(1, stride)) {
+    Vec3 an = AreaNormal(s, t);
+    double area = 0.5 * Length(an);
+    if (!(area > 0)) continue;
+    Vec3 c{0, 0, 0};
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a)
+        c[a] += s.positions[3 * s.triangles[3 * t + k] + a] / 3;
+    double th = InwardThickness(s, bvh, t, c, Unit(an), t_min);
+    field->sample_points.insert(field->sample_points.end(), c.begin(), c.end());
+    field->sample_thickness.push_back(static_cast<float>(th));
+    field->sample_area.push_back(
+        static_cast<float>(area * std::max<std::size_t>(1, stride)));
+    field->sample_surface.push_back(t < f.surface_id.size() ? f.surface_id[t]
+                                                            : 0);
+  }
+}
+
+/** Minimum and area-weighted quantile q of the finite thickness samples. */
+void ThicknessSummary(double q, RefinementField* field) {
+  std::vector<uint32_t> order;
+  double total = 0;
+  for (uint32_t i = 0; i < field->sample_thickness.size(); ++i) {
+    if (!std::isfinite(field->sample_thickness[i])) continue;
+    order.push_back(i);
+    total += field->sample_area[i];
+  }
+  if (order.empty()) return;
+  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
+    float ta = field->sample_thickness[a], tb = field->sample_thickness[b];
+    return ta != tb ? ta < tb : a < b;
+  });
+  field->thickness_min = field->sample_thickness[order.front()];
+  double acc = 0;
+  for (uint32_t i : order) {
+    acc += field->sample_area[i];
+    field->thickness_estimate = field->sample_thickness[i];
+    if (acc >= q * total) break;
+  }
+}
+
+/** Rejects option values the criteria cannot use. */
+bool CheckOptions(const FieldOptions& o, std::string* message) {
+  if (!(o.curvature_angle_deg >= 0 && o.curvature_angle_deg < 180))
+    *message = "curvature-angle must be in [0, 180) degrees";
+  else if (o.min_layers < 1)
+    *message = "min-layers must be >= 1";
+  else if (o.max_level < 0 || o.max_level > 12)
+    *message = "max-level must be in [0, 12]";
+  else if (!(o.alpha >= 0 && o.alpha <= 1))
+    *message = "alpha must be in [0, 1]";
+  else if (!(o.max_cells >= 1))
+    *message = "max-cells must be >= 1";
+  else
+    return true;
+  return false;
+}
+
+/** Warnings for sizing ids that name no SF / curve. */
+void CheckSizingIds(const SizingSpec& sz, const features::Features& f,
+                    std::vector<Warning>* warnings) {
+  for (int kind = 0; kind < 2; ++kind) {
+    const auto& entries = kind == 0 ? sz.surfaces : sz.curves;
+    std::size_t limit = kind == 0 ? f.surfaces : f.CurveCount();
+    for (const SizingEntry& e : entries)
+      if (e.id >= limit)
+        warnings->push_back({"sizing_unknown_id",
+                             std::string("sizing: ") +
+                                 (kind == 0 ? "surface" : "curve") + " id " +
+                                 std::to_string(e.id) + " does not exist (" +
+                                 std::to_string(limit) + " in this model)"});
+  }
+}
+
+}  // namespace
+
+FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
+                                 const geometry::Bvh& bvh,
+                                 const FieldOptions& o) {
+  FieldResult r;
+  if (!CheckOptions(o, &r.message)) {
+    r.status = Status::kInvalidOption;
+    return r;
+  }
+  r.status = ParseSizing(o.sizing_json, &r.field.sizing, &r.message);
+  if (r.status != Status::kOk) return r;
+  CheckSizingIds(r.field.sizing, f, &r.warnings);
+  RefinementField& field = r.field;
+  field.min_layers = o.min_layers;
+  field.max_level = o.max_level;
+  for (std::size_t v = 0; v < s.VertexCount(); ++v)
+    for (int a = 0; a < 3; ++a) {
+      field.bounds.min[a] =
+          std::min(field.bounds.min[a], s.positions[3 * v + a]);
+      field.bounds.max[a] =
+          std::max(field.bounds.max[a], s.positions[3 * v + a]);
+    }
+  double diagonal =
+      s.VertexCount() ? Length(Sub(field.bounds.max, field.bounds.min)) : 0;
+  if (f.surface_id.size() != s.TriangleCount()) {
+    r.status = Status::kInternal;
+    r.message = "field: features do not belong to this surface";
+    return r;
+  }
+  field.source_points = CurvatureSources(s, f, o.curvature_angle_deg);
+  ThicknessSamples(s, f, bvh, o, diagonal, &field);
+  ThicknessSummary(o.thickness_quantile, &field);
+  field.triangle_surface = f.surface_id;
+  for (uint32_t v : f.edges)
+    for (int a = 0; a < 3; ++a)
+      field.curve_segments.push_back(s.positions[3 * v + a]);
+  field.segment_curve = f.edge_curve;
+  return r;
+}
+
+}  // namespace hex::field

@@ -1,0 +1,398 @@
+// Marking grid cells with the refinement field (paper section 2.2: curvature,
+// thickness and the sizing extension) and choosing the level of a uniform grid.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <tuple>
+
+#include "core/field/field.h"
+#include "core/field/leaf_index.h"
+
+namespace hex::field {
+namespace {
+
+using internal::LeafIndex;
+using internal::Vec3;
+
+constexpr uint8_t kCurvature = 1, kThickness = 2, kSizing = 4;
+
+bool Overlap(const Box3& a, const Box3& b) {
+  for (int c = 0; c < 3; ++c)
+    if (a.min[c] > b.max[c] || b.min[c] > a.max[c]) return false;
+  return true;
+}
+
+/** Segment [p, q] against a closed box (slab clipping). */
+bool SegmentHitsBox(const Vec3& p, const Vec3& q, const Box3& b) {
+  double t0 = 0, t1 = 1;
+  for (int a = 0; a < 3; ++a) {
+    double d = q[a] - p[a];
+    if (d == 0) {
+      if (p[a] < b.min[a] || p[a] > b.max[a]) return false;
+      continue;
+    }
+    double u = (b.min[a] - p[a]) / d, w = (b.max[a] - p[a]) / d;
+    if (u > w) std::swap(u, w);
+    t0 = std::max(t0, u);
+    t1 = std::min(t1, w);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+
+/** Per-leaf state of one marking pass. */
+struct Pass {
+  const RefinementField& field;
+  const LeafIndex& index;
+  const geometry::Bvh& bvh;
+  const FieldOptions& o;
+  std::vector<uint8_t>
+      straddle;  ///< 1 when the leaf's closed box overlaps the surface
+  std::vector<int8_t> inside;  ///< -1 unknown, else Inside(centre)
+  std::vector<uint8_t> mark;   ///< kCurvature | kThickness | kSizing
+  std::size_t straddling = 0;
+};
+
+/** Straddle flags by descent from the level-0 cells, pruned where a region
+ * misses. */
+void FindStraddling(Pass* p, int level, int64_t i, int64_t j, int64_t k) {
+  const LeafIndex& x = p->index;
+  grid::GridCell c;
+  c.ijk = {static_cast<int32_t>(i), static_cast<int32_t>(j),
+           static_cast<int32_t>(k)};
+  c.level = static_cast<uint8_t>(level);
+  if (!p->bvh.BoxOverlapsAny(x.CellBox(c))) return;
+  int64_t leaf = x.Find(level, i, j, k);
+  if (leaf >= 0) {
+    p->straddle[leaf] = 1;
+    ++p->straddling;
+    return;
+  }
+  if (level >= x.MaxLevel()) return;
+  for (int64_t dk = 0; dk < 3; ++dk)
+    for (int64_t dj = 0; dj < 3; ++dj)
+      for (int64_t di = 0; di < 3; ++di)
+        FindStraddling(p, level + 1, 3 * i + di, 3 * j + dj, 3 * k + dk);
+}
+
+/** Interior leaf: no surface overlap and centre inside (cached). */
+bool Interior(Pass* p, int64_t leaf) {
+  if (leaf < 0 || p->straddle[leaf]) return false;
+  if (p->inside[leaf] < 0)
+    p->inside[leaf] =
+        p->bvh.Inside(p->index.Centre(p->index.Cell(leaf))) ? 1 : 0;
+  return p->inside[leaf] == 1;
+}
+
+/** Touching leaves at `level` of the cell (cl, ijk): true when one is interior.
+ */
+bool TouchingInteriorAt(Pass* p, const grid::GridCell& c, int level) {
+  const int cl = c.level;
+  std::array<int64_t, 3> lo, hi, in_lo, in_hi;
+  for (int a = 0; a < 3; ++a) {
+    int64_t i = c.ijk[a];
+    if (level <= cl) {
+      int64_t s = LeafIndex::Pow3(cl - level);
+      lo[a] = (i + s - 1) / s - 1;
+      hi[a] = (i + 1) / s;
+      in_lo[a] = 1;
+      in_hi[a] = 0;  // no cell of a coarser level lies inside the cell
+    } else {
+      int64_t s = LeafIndex::Pow3(level - cl);
+      lo[a] = i * s - 1;
+      hi[a] = (i + 1) * s;
+      in_lo[a] = i * s;
+      in_hi[a] = (i + 1) * s - 1;
+    }
+  }
+  for (int64_t k = lo[2]; k <= hi[2]; ++k)
+    for (int64_t j = lo[1]; j <= hi[1]; ++j)
+      for (int64_t i = lo[0]; i <= hi[0]; ++i) {
+        bool inner = i >= in_lo[0] && i <= in_hi[0] && j >= in_lo[1] &&
+                     j <= in_hi[1] && k >= in_lo[2] && k <= in_hi[2];
+        if (!inner && Interior(p, p->index.Find(level, i, j, k))) return true;
+      }
+  return false;
+}
+
+/** min_layers > 3: along one of the 26 directions, k - 2 interior cells in a
+ * row. */
+bool InteriorChain(Pass* p, const grid::GridCell& c) {
+  const Vec3 centre = p->index.Centre(c);
+  const double h = p->index.CellSize(c.level);
+  for (int d = 0; d < 27; ++d) {
+    int di = d % 3 - 1, dj = (d / 3) % 3 - 1, dk = d / 9 - 1;
+    if (di == 0 && dj == 0 && dk == 0) continue;
+    bool ok = true;
+    for (int j = 1; ok && j <= p->o.min_layers - 2; ++j) {
+      Vec3 q = {centre[0] + j * di * h, centre[1] + j * dj * h,
+                centre[2] + j * dk * h};
+      ok = Interior(p, p->index.FindContaining(q));
+    }
+    if (ok) return true;
+  }
+  return false;
+}
+
+/** Thickness criterion on every straddling leaf below max_level. */
+void MarkThickness(Pass* p) {
+  if (p->o.min_layers <= 2) return;
+  const LeafIndex& x = p->index;
+  for (std::size_t n = 0; n < x.Count(); ++n) {
+    if (!p->straddle[n]) continue;
+    grid::GridCell c = x.Cell(n);
+    if (c.level >= p->o.max_level) continue;
+    bool ok = false;
+    if (p->o.min_layers == 3) {
+      ok = TouchingInteriorAt(p, c, c.level);
+      for (int l = x.MinLevel(); !ok && l <= x.MaxLevel(); ++l)
+        if (l != c.level && x.HasLevel(l)) ok = TouchingInteriorAt(p, c, l);
+    } else {
+      ok = InteriorChain(p, c);
+    }
+    if (!ok) p->mark[n] |= kThickness;
+  }
+}
+
+/** Curvature criterion: leaves holding more than one source point. */
+void MarkCurvature(Pass* p) {
+  std::vector<uint8_t> count(p->index.Count(), 0);
+  const std::vector<double>& sp = p->field.source_points;
+  for (std::size_t s = 0; s + 2 < sp.size(); s += 3) {
+    int64_t leaf = p->index.FindContaining({sp[s], sp[s + 1], sp[s + 2]});
+    if (leaf < 0 || count[leaf] >= 2) continue;
+    if (++count[leaf] == 2 && p->index.Cell(leaf).level < p->o.max_level)
+      p->mark[leaf] |= kCurvature;
+  }
+}
+
+/** Sizing: per-SF sizes on straddling leaves (triangles in the box). */
+void MarkSurfaceSizing(Pass* p, double h_min_asked) {
+  const SizingSpec& sz = p->field.sizing;
+  if (sz.surfaces.empty()) return;
+  std::vector<double> size_of;
+  for (const SizingEntry& e : sz.surfaces) {
+    if (e.id >= size_of.size())
+      size_of.resize(e.id + 1, std::numeric_limits<double>::infinity());
+    size_of[e.id] = std::min(size_of[e.id], e.size);
+  }
+  const LeafIndex& x = p->index;
+  for (std::size_t n = 0; n < x.Count(); ++n) {
+    if (!p->straddle[n] || (p->mark[n] & kSizing)) continue;
+    grid::GridCell c = x.Cell(n);
+    double h = x.CellSize(c.level);
+    if (c.level >= p->o.max_level || h <= h_min_asked) continue;
+    for (uint32_t t : p->bvh.BoxTriangles(x.CellBox(c))) {
+      uint32_t sf = t < p->field.triangle_surface.size()
+                        ? p->field.triangle_surface[t]
+                        : 0;
+      if (sf < size_of.size() && h > size_of[sf]) {
+        p->mark[n] |= kSizing;
+        break;
+      }
+    }
+  }
+}
+
+/** Sizing: per-curve sizes, by walking the cells each segment's box covers. */
+void MarkCurveSizing(Pass* p) {
+  const RefinementField& f = p->field;
+  const LeafIndex& x = p->index;
+  for (const SizingEntry& e : f.sizing.curves) {
+    for (std::size_t s = 0; s < f.segment_curve.size(); ++s) {
+      if (f.segment_curve[s] != e.id) continue;
+      Vec3 a = {f.curve_segments[6 * s], f.curve_segments[6 * s + 1],
+                f.curve_segments[6 * s + 2]};
+      Vec3 b = {f.curve_segments[6 * s + 3], f.curve_segments[6 * s + 4],
+                f.curve_segments[6 * s + 5]};
+      for (int l = x.MinLevel(); l <= x.MaxLevel() && l < p->o.max_level; ++l) {
+        double h = x.CellSize(l);
+        if (!x.HasLevel(l) || h <= e.size) continue;
+        std::array<int64_t, 3> lo, hi;
+        for (int c = 0; c < 3; ++c) {
+          double org = x.Origin()[c];
+          lo[c] = static_cast<int64_t>(
+                      std::floor((std::min(a[c], b[c]) - org) / h)) -
+                  1;
+          hi[c] = static_cast<int64_t>(
+                      std::floor((std::max(a[c], b[c]) - org) / h)) +
+                  1;
+        }
+        for (int64_t k = lo[2]; k <= hi[2]; ++k)
+          for (int64_t j = lo[1]; j <= hi[1]; ++j)
+            for (int64_t i = lo[0]; i <= hi[0]; ++i) {
+              int64_t leaf = x.Find(l, i, j, k);
+              if (leaf >= 0 && SegmentHitsBox(a, b, x.CellBox(x.Cell(leaf))))
+                p->mark[leaf] |= kSizing;
+            }
+      }
+    }
+  }
+}
+
+/** Sizing: global size and boxes, then per-SF and per-curve sizes. */
+void MarkSizing(Pass* p) {
+  const SizingSpec& sz = p->field.sizing;
+  if (sz.Empty()) return;
+  const LeafIndex& x = p->index;
+  const double slack = 1 + 1e-9;
+  for (std::size_t n = 0; n < x.Count(); ++n) {
+    grid::GridCell c = x.Cell(n);
+    if (c.level >= p->o.max_level) continue;
+    double h = x.CellSize(c.level) / slack;
+    bool want = sz.global > 0 && h > sz.global;
+    for (std::size_t b = 0; !want && b < sz.boxes.size(); ++b)
+      want = h > sz.boxes[b].size && Overlap(x.CellBox(c), sz.boxes[b].box);
+    if (want) p->mark[n] |= kSizing;
+  }
+  double smallest = std::numeric_limits<double>::infinity();
+  for (const SizingEntry& e : sz.surfaces)
+    smallest = std::min(smallest, e.size);
+  MarkSurfaceSizing(p, smallest * slack);
+  MarkCurveSizing(p);
+}
+
+/** All criteria over one indexed grid. */
+MarkResult Mark(const RefinementField& field, const LeafIndex& index,
+                const geometry::Bvh& bvh, const FieldOptions& o) {
+  Pass p{field, index, bvh, o, {}, {}, {}, 0};
+  const std::size_t n = index.Count();
+  p.straddle.assign(n, 0);
+  p.inside.assign(n, -1);
+  p.mark.assign(n, 0);
+  const int l0 = 0;
+  for (int64_t k = 0; k < index.Extent(l0, 2); ++k)
+    for (int64_t j = 0; j < index.Extent(l0, 1); ++j)
+      for (int64_t i = 0; i < index.Extent(l0, 0); ++i)
+        FindStraddling(&p, l0, i, j, k);
+  MarkCurvature(&p);
+  MarkThickness(&p);
+  MarkSizing(&p);
+  MarkResult r;
+  r.straddling = p.straddling;
+  for (std::size_t c = 0; c < n; ++c) {
+    if (!p.mark[c]) continue;
+    r.cells.push_back(static_cast<uint32_t>(c));
+    r.curvature += (p.mark[c] & kCurvature) != 0;
+    r.thickness += (p.mark[c] & kThickness) != 0;
+    r.sizing += (p.mark[c] & kSizing) != 0;
+  }
+  r.ratio = n ? static_cast<double>(r.cells.size()) / n : 0;
+  return r;
+}
+
+}  // namespace
+
+MarkResult MarkCells(const RefinementField& field, const grid::Grid& grid,
+                     const geometry::Bvh& bvh, const FieldOptions& o) {
+  return Mark(field, LeafIndex::Of(grid), bvh, o);
+}
+
+namespace {
+
+/** Smallest level whose cell edge is <= size (capped at 30). */
+int LevelForSize(double coarse_size, double size) {
+  if (!(size > 0) || !std::isfinite(size)) return 0;
+  int l = 0;
+  while (l < 30 && coarse_size / LeafIndex::Pow3(l) > size * (1 + 1e-9)) ++l;
+  return l;
+}
+
+/** Fraction of the uniform level-L cells holding more than one source point. */
+double CurvatureRatio(const RefinementField& field, const grid::Grid& coarse,
+                      int level) {
+  LeafIndex x = LeafIndex::Uniform(coarse, level);
+  std::vector<int64_t> cells;
+  const std::vector<double>& sp = field.source_points;
+  for (std::size_t s = 0; s + 2 < sp.size(); s += 3)
+    cells.push_back(x.FindContaining({sp[s], sp[s + 1], sp[s + 2]}));
+  std::sort(cells.begin(), cells.end());
+  std::size_t crowded = 0;
+  for (std::size_t i = 1; i < cells.size(); ++i)
+    crowded += cells[i] >= 0 && cells[i] == cells[i - 1] &&
+               (i < 2 || cells[i - 1] != cells[i - 2]);
+  return x.Count() ? static_cast<double>(crowded) / x.Count() : 0;
+}
+
+/** The first guess: thickness, global size and source binning. */
+int GuessLevel(const RefinementField& field, const grid::Grid& coarse,
+               const FieldOptions& o, int cap) {
+  int guess = 0;
+  if (o.min_layers >= 3 && std::isfinite(field.thickness_estimate))
+    guess = LevelForSize(coarse.coarse_size,
+                         field.thickness_estimate / o.min_layers);
+  if (field.sizing.global > 0)
+    guess =
+        std::max(guess, LevelForSize(coarse.coarse_size, field.sizing.global));
+  int curvature = 0;
+  while (curvature < cap && curvature < o.max_level &&
+         CurvatureRatio(field, coarse, curvature) >= o.alpha)
+    ++curvature;
+  return std::min(std::max(guess, curvature), cap);
+}
+
+/** The warning when no level within the caps meets the criteria. */
+Warning CapWarning(int level, const MarkResult& m, const FieldOptions& o,
+                   bool by_budget) {
+  std::string why = "refinement criteria not met at level " +
+                    std::to_string(level) + ": marked ratio " +
+                    std::to_string(m.ratio) + ", " +
+                    std::to_string(m.thickness) + " cells too thin for " +
+                    std::to_string(o.min_layers) + " layers";
+  if (by_budget)
+    return {"max_cells", why + "; level " + std::to_string(level + 1) +
+                             " would exceed --max-cells"};
+  return {"max_level", why + "; --max-level is " + std::to_string(o.max_level)};
+}
+
+}  // namespace
+
+LevelChoice ChooseUniformLevel(const RefinementField& field,
+                               const grid::Grid& coarse,
+                               const geometry::Bvh& bvh,
+                               const FieldOptions& o) {
+  LevelChoice choice;
+  const int max_level = std::max(0, o.max_level);
+  auto cells_at = [&](int level) {
+    double f = static_cast<double>(LeafIndex::Pow3(level));
+    return coarse.dims[0] * f * coarse.dims[1] * f * coarse.dims[2] * f;
+  };
+  int cap = 0;
+  while (cap < max_level && cells_at(cap + 1) <= o.max_cells) ++cap;
+  if (cells_at(0) > o.max_cells)
+    choice.warnings.push_back(
+        {"max_cells", "even the coarse grid has " +
+                          std::to_string(static_cast<long long>(cells_at(0))) +
+                          " cells, over --max-cells"});
+  // Cells at max_level are never marked for refinement, but the choice needs to
+  // know whether the criteria hold there too.
+  FieldOptions unlimited = o;
+  unlimited.max_level = 1 << 20;
+  auto evaluate = [&](int level) {
+    MarkResult m =
+        Mark(field, LeafIndex::Uniform(coarse, level), bvh, unlimited);
+    return std::make_pair(
+        m.ratio < o.alpha && (!o.strict_thickness || m.thickness == 0), m);
+  };
+  int level = GuessLevel(field, coarse, o, cap);
+  auto [pass, m] = evaluate(level);
+  while (pass && level > 0) {
+    auto [lower_pass, lower] = evaluate(level - 1);
+    if (!lower_pass) break;
+    --level;
+    m = lower;
+  }
+  while (!pass && level < cap) {
+    ++level;
+    std::tie(pass, m) = evaluate(level);
+  }
+  choice.level = level;
+  choice.ratio = m.ratio;
+  choice.thickness = m.thickness;
+  if (!pass)
+    choice.warnings.push_back(CapWarning(level, m, o, cap < max_level));
+  return choice;
+}
+
+}  // namespace hex::field

@@ -1,0 +1,771 @@
+// Tests of the refinement field (paper section 2.2): curvature sources,
+// thickness samples and the thickness criterion (checked by brute force on
+// uniform grids built by the grid library), sizing JSON, mixed-level marking,
+// the level choice and its budget.
+#include "core/field/field.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <map>
+#include <numeric>
+#include <string>
+#include <vector>
+
+#include "core/features/features.h"
+#include "core/geometry/bvh.h"
+#include "core/grid/grid.h"
+
+namespace hex::field {
+namespace {
+
+using P3 = std::array<double, 3>;
+constexpr double kPi = 3.14159265358979323846;
+
+P3 Sub(const P3& a, const P3& b) {
+  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+}
+double Dot(const P3& a, const P3& b) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+P3 Cross(const P3& u, const P3& w) {
+  return {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
+          u[0] * w[1] - u[1] * w[0]};
+}
+
+// Exact weld + edge-map neighbours (the project's repair is tested elsewhere).
+class SurfaceBuilder {
+ public:
+  void Add(P3 a, P3 b, P3 c, P3 outward = {0, 0, 0}) {
+    if (Dot(Cross(Sub(b, a), Sub(c, a)), outward) < 0) std::swap(b, c);
+    uint32_t ia = Vertex(a), ib = Vertex(b), ic = Vertex(c);
+    if (ia == ib || ib == ic || ia == ic) return;
+    s_.triangles.insert(s_.triangles.end(), {ia, ib, ic});
+  }
+  Surface Build() {
+    std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
+    std::size_t nt = s_.triangles.size() / 3;
+    for (uint32_t t = 0; t < nt; ++t)
+      for (int k = 0; k < 3; ++k) {
+        uint32_t a = s_.triangles[3 * t + k],
+                 b = s_.triangles[3 * t + (k + 1) % 3];
+        edges[{std::min(a, b), std::max(a, b)}].push_back(3 * t + k);
+      }
+    s_.neighbors.assign(3 * nt, Surface::kOpenEdge);
+    for (const auto& [key, uses] : edges) {
+      if (uses.size() == 2) {
+        s_.neighbors[uses[0]] = static_cast<int32_t>(uses[1] / 3);
+        s_.neighbors[uses[1]] = static_cast<int32_t>(uses[0] / 3);
+      } else if (uses.size() > 2) {
+        for (uint32_t u : uses) s_.neighbors[u] = Surface::kNonManifoldEdge;
+      }
+    }
+    s_.shell.assign(nt, 0);
+    s_.source.resize(nt);
+    std::iota(s_.source.begin(), s_.source.end(), 0u);
+    return s_;
+  }
+
+ private:
+  uint32_t Vertex(const P3& p) {
+    auto [it, fresh] = index_.emplace(p, static_cast<uint32_t>(index_.size()));
+    if (fresh) s_.positions.insert(s_.positions.end(), p.begin(), p.end());
+    return it->second;
+  }
+  std::map<P3, uint32_t> index_;
+  Surface s_;
+};
+
+// Axis-aligned box [lo, hi] with n x n quads per face; `cavity` orients it
+// inward.
+void AddBox(SurfaceBuilder* b, P3 lo, P3 hi, int n, bool cavity) {
+  for (int a = 0; a < 3; ++a)
+    for (int side = 0; side < 2; ++side) {
+      int u = (a + 1) % 3, w = (a + 2) % 3;
+      P3 out = {0, 0, 0};
+      out[a] = (side ? 1 : -1) * (cavity ? -1 : 1);
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+          auto at = [&](int di, int dj) {
+            P3 p;
+            p[a] = side ? hi[a] : lo[a];
+            p[u] = lo[u] + (hi[u] - lo[u]) * (i + di) / n;
+            p[w] = lo[w] + (hi[w] - lo[w]) * (j + dj) / n;
+            return p;
+          };
+          b->Add(at(0, 0), at(1, 0), at(1, 1), out);
+          b->Add(at(0, 0), at(1, 1), at(0, 1), out);
+        }
+    }
+}
+
+Surface BoxSurface(P3 lo, P3 hi, int n) {
+  SurfaceBuilder b;
+  AddBox(&b, lo, hi, n, false);
+  return b.Build();
+}
+
+Surface Sphere(int lon, int lat) {
+  SurfaceBuilder b;
+  auto pt = [&](int i, int j) {
+    if (j == 0) return P3{0, 0, 1};
+    if (j == lat) return P3{0, 0, -1};
+    double th = kPi * j / lat, ph = 2 * kPi * (i % lon) / lon;
+    return P3{std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
+              std::cos(th)};
+  };
+  for (int i = 0; i < lon; ++i)
+    for (int j = 0; j < lat; ++j) {
+      b.Add(pt(i, j), pt(i + 1, j + 1), pt(i, j + 1), pt(i, j));
+      b.Add(pt(i, j), pt(i + 1, j), pt(i + 1, j + 1), pt(i, j));
+    }
+  return b.Build();
+}
+
+Surface Cylinder(int n) {
+  SurfaceBuilder b;
+  auto ring = [&](int i, double z) {
+    double a = 2 * kPi * (i % n) / n;
+    return P3{std::cos(a), std::sin(a), z};
+  };
+  for (int i = 0; i < n; ++i) {
+    b.Add({0, 0, 0}, ring(i, 0), ring(i + 1, 0), {0, 0, -1});
+    b.Add({0, 0, 2}, ring(i, 2), ring(i + 1, 2), {0, 0, 1});
+    P3 out = ring(i, 0);
+    b.Add(ring(i, 0), ring(i + 1, 0), ring(i + 1, 2), out);
+    b.Add(ring(i, 0), ring(i + 1, 2), ring(i, 2), out);
+  }
+  return b.Build();
+}
+
+bool LoadBinaryStl(const std::string& path, Surface* out) {
+  FILE* fp = std::fopen(path.c_str(), "rb");
+  if (!fp) return false;
+  std::vector<unsigned char> bytes;
+  unsigned char buf[65536];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, fp)) > 0)
+    bytes.insert(bytes.end(), buf, buf + n);
+  std::fclose(fp);
+  if (bytes.size() < 84) return false;
+  uint32_t count;
+  std::memcpy(&count, &bytes[80], 4);
+  if (bytes.size() != 84 + 50ull * count) return false;
+  SurfaceBuilder b;
+  for (uint32_t t = 0; t < count; ++t) {
+    P3 c[3];
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) {
+        float v;
+        std::memcpy(&v, &bytes[84 + 50ull * t + 12 + 12 * k + 4 * a], 4);
+        c[k][a] = v;
+      }
+    b.Add(c[0], c[1], c[2]);
+  }
+  *out = b.Build();
+  return true;
+}
+
+Box3 BoundsOf(const Surface& s) {
+  Box3 b;
+  for (std::size_t v = 0; v < s.VertexCount(); ++v)
+    for (int a = 0; a < 3; ++a) {
+      b.min[a] = std::min(b.min[a], s.positions[3 * v + a]);
+      b.max[a] = std::max(b.max[a], s.positions[3 * v + a]);
+    }
+  return b;
+}
+
+// Grid helpers written here (the field library must not need the grid library,
+// and the test binary links only the field stage): same conventions as
+// core/grid/grid.h.
+double TestCellSize(const grid::Grid& g, int level) {
+  return g.coarse_size / std::pow(3.0, level);
+}
+
+Box3 TestCellBox(const grid::Grid& g, const grid::GridCell& c) {
+  double h = TestCellSize(g, c.level);
+  Box3 b;
+  for (int a = 0; a < 3; ++a) {
+    b.min[a] = g.origin[a] + c.ijk[a] * h;
+    b.max[a] = g.origin[a] + (c.ijk[a] + 1) * h;
+  }
+  return b;
+}
+
+// Bounding box grown to whole cells, at least half a cell of margin, centred.
+grid::Grid TestCoarseGrid(const Box3& bb, double size) {
+  grid::Grid g;
+  g.coarse_size = size;
+  for (int a = 0; a < 3; ++a) {
+    g.dims[a] =
+        static_cast<int>(std::ceil((bb.max[a] - bb.min[a]) / size - 1e-9)) + 1;
+    g.origin[a] = 0.5 * (bb.min[a] + bb.max[a]) - 0.5 * g.dims[a] * size;
+  }
+  for (int k = 0; k < g.dims[2]; ++k)
+    for (int j = 0; j < g.dims[1]; ++j)
+      for (int i = 0; i < g.dims[0]; ++i) g.cells.push_back({{i, j, k}, 0});
+  return g;
+}
+
+grid::Grid TestUniformGrid(const grid::Grid& coarse, int level) {
+  grid::Grid g = coarse;
+  g.cells.clear();
+  int f = static_cast<int>(std::lround(std::pow(3, level)));
+  for (int k = 0; k < coarse.dims[2] * f; ++k)
+    for (int j = 0; j < coarse.dims[1] * f; ++j)
+      for (int i = 0; i < coarse.dims[0] * f; ++i)
+        g.cells.push_back({{i, j, k}, static_cast<uint8_t>(level)});
+  return g;
+}
+
+double TestUniformCellCount(const grid::Grid& coarse, int level) {
+  return static_cast<double>(coarse.dims[0]) * coarse.dims[1] * coarse.dims[2] *
+         std::pow(27.0, level);
+}
+
+// Everything a field test needs, built from one surface.
+struct Model {
+  Surface s;
+  features::Features f;
+  geometry::Bvh bvh;
+  RefinementField field;
+};
+
+Model MakeModel(Surface s, const FieldOptions& o = {}) {
+  Model m;
+  m.s = std::move(s);
+  m.f = features::IdentifyFeatures(m.s, {});
+  m.bvh = geometry::Bvh(m.s);
+  FieldResult r = BuildRefinementField(m.s, m.f, m.bvh, o);
+  EXPECT_EQ(r.status, Status::kOk) << r.message;
+  m.field = std::move(r.field);
+  return m;
+}
+
+// Brute force on a uniform grid built by the grid library: straddling cells
+// (box overlaps the surface) lacking a vertex-adjacent interior cell (no
+// overlap, centre inside).
+std::size_t ThinCellsBruteForce(const grid::Grid& g, const geometry::Bvh& bvh,
+                                std::size_t* straddling) {
+  const int L = g.cells.empty() ? 0 : g.cells[0].level;
+  const int f = static_cast<int>(std::lround(std::pow(3, L)));
+  const int nx = g.dims[0] * f, ny = g.dims[1] * f, nz = g.dims[2] * f;
+  std::vector<int64_t> at(static_cast<std::size_t>(nx) * ny * nz, -1);
+  auto lin = [&](int i, int j, int k) {
+    return i + static_cast<int64_t>(nx) * (j + static_cast<int64_t>(ny) * k);
+  };
+  for (std::size_t c = 0; c < g.cells.size(); ++c)
+    at[lin(g.cells[c].ijk[0], g.cells[c].ijk[1], g.cells[c].ijk[2])] = c;
+  EXPECT_EQ(g.cells.size(), at.size());
+  std::vector<uint8_t> strad(g.cells.size());
+  for (std::size_t c = 0; c < g.cells.size(); ++c)
+    strad[c] = bvh.BoxOverlapsAny(TestCellBox(g, g.cells[c]));
+  std::size_t thin = 0;
+  *straddling = 0;
+  for (std::size_t c = 0; c < g.cells.size(); ++c) {
+    if (!strad[c]) continue;
+    ++*straddling;
+    bool ok = false;
+    for (int d = 0; d < 27 && !ok; ++d) {
+      int qi = g.cells[c].ijk[0] + d % 3 - 1,
+          qj = g.cells[c].ijk[1] + (d / 3) % 3 - 1,
+          qk = g.cells[c].ijk[2] + d / 9 - 1;
+      if (d == 13 || qi < 0 || qj < 0 || qk < 0 || qi >= nx || qj >= ny ||
+          qk >= nz)
+        continue;
+      int64_t q = at[lin(qi, qj, qk)];
+      if (q < 0 || strad[q]) continue;
+      Box3 b = TestCellBox(g, g.cells[q]);
+      ok = bvh.Inside({(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2,
+                       (b.min[2] + b.max[2]) / 2});
+    }
+    thin += !ok;
+  }
+  return thin;
+}
+
+// ---- sizing JSON
+// ---------------------------------------------------------------------
+
+TEST(Sizing, ParsesAllKinds) {
+  SizingSpec sz;
+  std::string msg;
+  ASSERT_EQ(ParseSizing(R"({"global": 0.5, "surfaces": [{"id": 3, "size": 0.1}],
+      "curves": [{"id": 2, "size": 5e-2}], "boxes": [{"min": [0,0,0], "max": [1,2,3], "size": 0.2}]})",
+                        &sz, &msg),
+            Status::kOk)
+      << msg;
+  EXPECT_EQ(sz.global, 0.5);
+  ASSERT_EQ(sz.surfaces.size(), 1u);
+  EXPECT_EQ(sz.surfaces[0].id, 3u);
+  EXPECT_EQ(sz.surfaces[0].size, 0.1);
+  ASSERT_EQ(sz.curves.size(), 1u);
+  EXPECT_EQ(sz.curves[0].size, 0.05);
+  ASSERT_EQ(sz.boxes.size(), 1u);
+  EXPECT_EQ(sz.boxes[0].box.max[2], 3.0);
+  EXPECT_EQ(ParseSizing("  \n", &sz, &msg), Status::kOk);
+  EXPECT_TRUE(sz.Empty());
+}
+
+TEST(Sizing, SyntaxErrorNamesPosition) {
+  SizingSpec sz;
+  std::string msg;
+  EXPECT_EQ(ParseSizing("{\"global\": 0.5,\n \"surfaces\" [1]}", &sz, &msg),
+            Status::kInvalidOption);
+  EXPECT_NE(msg.find("expected ':'"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("at byte 28 (line 2, column 13)"), std::string::npos)
+      << msg;
+  EXPECT_EQ(ParseSizing("{\"global\": 0.5", &sz, &msg), Status::kInvalidOption);
+  EXPECT_NE(msg.find("byte 14"), std::string::npos) << msg;
+  EXPECT_EQ(ParseSizing("{\"global\": 01}", &sz, &msg), Status::kInvalidOption);
+  EXPECT_EQ(ParseSizing("[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[["
+                        "[[[[[[[[[[[[[[[[[]]",
+                        &sz, &msg),
+            Status::kInvalidOption);
+  EXPECT_NE(msg.find("nesting"), std::string::npos) << msg;
+}
+
+TEST(Sizing, SchemaErrors) {
+  SizingSpec sz;
+  std::string msg;
+  EXPECT_EQ(ParseSizing(R"({"globl": 1})", &sz, &msg), Status::kInvalidOption);
+  EXPECT_NE(msg.find("unknown key \"globl\""), std::string::npos) << msg;
+  EXPECT_NE(msg.find("byte 1"), std::string::npos) << msg;
+  EXPECT_EQ(ParseSizing(R"({"global": -1})", &sz, &msg),
+            Status::kInvalidOption);
+  EXPECT_NE(msg.find("> 0"), std::string::npos) << msg;
+  EXPECT_EQ(ParseSizing(R"({"surfaces": [{"id": 1.5, "size": 1}]})", &sz, &msg),
+            Status::kInvalidOption);
+  EXPECT_EQ(ParseSizing(R"({"surfaces": [{"size": 1}]})", &sz, &msg),
+            Status::kInvalidOption);
+  EXPECT_NE(msg.find("missing key \"id\""), std::string::npos) << msg;
+  EXPECT_EQ(
+      ParseSizing(R"({"boxes": [{"min": [1,0,0], "max": [0,1,1], "size": 1}]})",
+                  &sz, &msg),
+      Status::kInvalidOption);
+  EXPECT_EQ(
+      ParseSizing(R"({"boxes": [{"min": [0,0], "max": [1,1,1], "size": 1}]})",
+                  &sz, &msg),
+      Status::kInvalidOption);
+  EXPECT_EQ(ParseSizing("[1, 2]", &sz, &msg), Status::kInvalidOption);
+}
+
+TEST(Field, BadSizingJsonIsInvalidOption) {
+  Surface s = BoxSurface({0, 0, 0}, {1, 1, 1}, 1);
+  features::Features f = features::IdentifyFeatures(s, {});
+  geometry::Bvh bvh(s);
+  FieldOptions o;
+  o.sizing_json = "{\"global\": }";
+  FieldResult r = BuildRefinementField(s, f, bvh, o);
+  EXPECT_EQ(r.status, Status::kInvalidOption);
+  EXPECT_NE(r.message.find("byte 11"), std::string::npos) << r.message;
+  o.sizing_json = R"({"surfaces": [{"id": 99, "size": 1}]})";
+  r = BuildRefinementField(s, f, bvh, o);
+  EXPECT_EQ(r.status, Status::kOk);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_EQ(r.warnings[0].code, "sizing_unknown_id");
+}
+
+// ---- curvature sources
+// ------------------------------------------------------------------
+
+TEST(Field, CurvatureSourcesFollowThePaper) {
+  // Cube: every non-CL edge is flat -> no source.
+  EXPECT_EQ(
+      MakeModel(BoxSurface({0, 0, 0}, {1, 1, 1}, 3)).field.source_points.size(),
+      0u);
+  // Sphere: no CL; every vertex has a curved edge -> one source per vertex.
+  // Brute force: vertices on an edge whose two triangles' normals differ by > 5
+  // deg. The poles' fan edges turn by ~1 deg only, so the poles get none.
+  Model sphere = MakeModel(Sphere(32, 16));
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
+  const Surface& ss = sphere.s;
+  for (uint32_t t = 0; t < ss.TriangleCount(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = ss.triangles[3 * t + k],
+               b = ss.triangles[3 * t + (k + 1) % 3];
+      edges[{std::min(a, b), std::max(a, b)}].push_back(t);
+    }
+  auto normal = [&](uint32_t t) {
+    auto p = [&](int k) {
+      const double* q = &ss.positions[3 * ss.triangles[3 * t + k]];
+      return P3{q[0], q[1], q[2]};
+    };
+    P3 n = Cross(Sub(p(1), p(0)), Sub(p(2), p(0)));
+    double l = std::sqrt(Dot(n, n));
+    return P3{n[0] / l, n[1] / l, n[2] / l};
+  };
+  std::vector<int> has(ss.VertexCount(), 0);
+  for (const auto& [e, ts] : edges)
+    if (ts.size() == 2 &&
+        Dot(normal(ts[0]), normal(ts[1])) < std::cos(5 * kPi / 180))
+      has[e.first] = has[e.second] = 1;
+  std::size_t want = std::count(has.begin(), has.end(), 1);
+  EXPECT_EQ(sphere.field.source_points.size(), 3 * want);
+  EXPECT_EQ(want, ss.VertexCount() - 2);
+  // Cylinder: side edges (11.25 deg) have both ends on the rims (CL): sources
+  // along the vertical edge, round(2 / chord) each; the side diagonal is flat.
+  Model cyl = MakeModel(Cylinder(32));
+  double chord = 2 * std::sin(kPi / 32);
+  long per_edge = std::lround(2 / chord);
+  EXPECT_EQ(cyl.field.source_points.size(), 3u * 32 * per_edge);
+  // eps above every dihedral: nothing.
+  FieldOptions o;
+  o.curvature_angle_deg = 20;
+  EXPECT_EQ(MakeModel(Sphere(32, 16), o).field.source_points.size(), 0u);
+}
+
+TEST(Field, CurvatureMarksCellsWithTwoSources) {
+  Model m = MakeModel(Sphere(32, 16));
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 0.5);
+  FieldOptions o;
+  o.min_layers = 1;  // curvature only
+  MarkResult r = MarkCells(m.field, coarse, m.bvh, o);
+  // Brute force: count sources per cell.
+  std::vector<int> count(coarse.cells.size(), 0);
+  for (std::size_t i = 0; i < m.field.source_points.size(); i += 3)
+    for (std::size_t c = 0; c < coarse.cells.size(); ++c) {
+      Box3 b = TestCellBox(coarse, coarse.cells[c]);
+      const double* p = &m.field.source_points[i];
+      bool in = true;
+      for (int a = 0; a < 3; ++a)
+        in = in && p[a] >= b.min[a] && p[a] < b.max[a];
+      if (in) {
+        ++count[c];
+        break;
+      }
+    }
+  std::vector<uint32_t> want;
+  for (uint32_t c = 0; c < count.size(); ++c)
+    if (count[c] > 1) want.push_back(c);
+  EXPECT_EQ(r.cells, want);
+  EXPECT_EQ(r.curvature, want.size());
+  EXPECT_GT(want.size(), 0u);
+  EXPECT_EQ(r.thickness, 0u);
+  o.max_level = 0;  // cells at max_level are never marked
+  EXPECT_TRUE(MarkCells(m.field, coarse, m.bvh, o).cells.empty());
+}
+
+// ---- thickness
+// -------------------------------------------------------------------------
+
+TEST(Field, ThicknessOfAPlate) {
+  Model m = MakeModel(BoxSurface({0, 0, 0}, {10, 10, 0.3}, 4));
+  ASSERT_FALSE(m.field.sample_thickness.empty());
+  EXPECT_NEAR(m.field.thickness_min, 0.3, 1e-6);
+  EXPECT_NEAR(m.field.thickness_estimate, 0.3, 1e-6);
+  std::size_t ten = 0;
+  for (float t : m.field.sample_thickness) ten += std::fabs(t - 10) < 1e-4;
+  EXPECT_EQ(ten, 4u * 4 * 2 * 4);  // the 4 side faces' samples measure 10
+}
+
+TEST(Field, ThinPlateMarkedUntilThreeLayersFit) {
+  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
+  FieldOptions o;
+  o.max_level = 3;
+  for (int level = 0; level <= 2; ++level) {
+    grid::Grid g = TestUniformGrid(coarse, level);
+    MarkResult r = MarkCells(m.field, g, m.bvh, o);
+    std::size_t straddling = 0;
+    std::size_t thin = ThinCellsBruteForce(g, m.bvh, &straddling);
+    EXPECT_EQ(r.thickness, thin) << "level " << level;
+    EXPECT_EQ(r.straddling, straddling) << "level " << level;
+    if (level < 2) {
+      EXPECT_GT(thin, 0u) << "0.4 thick plate, cell " << TestCellSize(g, level);
+    }
+  }
+  LevelChoice lc = ChooseUniformLevel(m.field, coarse, m.bvh, o);
+  EXPECT_TRUE(lc.warnings.empty());
+  EXPECT_EQ(lc.thickness, 0u);
+  std::size_t straddling = 0;
+  EXPECT_EQ(ThinCellsBruteForce(TestUniformGrid(coarse, lc.level), m.bvh,
+                                &straddling),
+            0u);
+  EXPECT_GT(ThinCellsBruteForce(TestUniformGrid(coarse, lc.level - 1), m.bvh,
+                                &straddling),
+            0u);
+}
+
+TEST(Field, HollowBoxStrictThicknessHoldsAtChosenLevel) {
+  // A closed box with a cavity (second, inward shell): walls 0.4 thick.
+  SurfaceBuilder b;
+  AddBox(&b, {0, 0, 0}, {4, 4, 4}, 4, false);
+  AddBox(&b, {0.4, 0.4, 0.4}, {3.6, 3.6, 3.6}, 4, true);
+  Model m = MakeModel(b.Build());
+  EXPECT_NEAR(m.field.thickness_estimate, 0.4, 1e-5);
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
+  FieldOptions o;
+  o.strict_thickness = true;
+  o.max_level = 3;
+  LevelChoice lc = ChooseUniformLevel(m.field, coarse, m.bvh, o);
+  EXPECT_TRUE(lc.warnings.empty());
+  std::size_t straddling = 0;
+  EXPECT_EQ(ThinCellsBruteForce(TestUniformGrid(coarse, lc.level), m.bvh,
+                                &straddling),
+            0u);
+  ASSERT_GT(lc.level, 0);
+  EXPECT_GT(ThinCellsBruteForce(TestUniformGrid(coarse, lc.level - 1), m.bvh,
+                                &straddling),
+            0u);
+}
+
+// The thin-walled public models. Their thinnest parts (blade edges of fan,
+// 0.24-thick slivers of the 212-long scad_example019) are thinner than any
+// uniform cell within the 5M budget, so "no straddling cell without an interior
+// neighbour" cannot hold everywhere; what is checked: the marking equals a
+// brute-force evaluation at every level, the share of such cells shrinks with
+// each level, and the chosen level is the smallest whose brute-force ratio is
+// below alpha (or carries a truthful cap warning).
+void CheckThinWalled(const std::string& name, double coarse_fraction,
+                     int max_level) {
+  Surface s;
+  ASSERT_TRUE(LoadBinaryStl(
+      std::string(HEXMESH_SHARED_DIR) + "/corpus/public/" + name, &s));
+  FieldOptions o;
+  o.curvature_angle_deg =
+      179;  // thickness only, so the level is the thickness's
+  o.max_level = max_level;
+  auto t0 = std::chrono::steady_clock::now();
+  Model m = MakeModel(std::move(s), o);
+  Box3 bb = BoundsOf(m.s);
+  double longest = std::max(
+      {bb.max[0] - bb.min[0], bb.max[1] - bb.min[1], bb.max[2] - bb.min[2]});
+  grid::Grid coarse = TestCoarseGrid(bb, longest * coarse_fraction);
+  LevelChoice lc = ChooseUniformLevel(m.field, coarse, m.bvh, o);
+  double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+          .count();
+  FieldOptions every = o;
+  every.max_level = 99;  // evaluate the criterion at the last level too
+  std::vector<double> thin_share, ratio;
+  for (int level = 0; level <= lc.level; ++level) {
+    grid::Grid g = TestUniformGrid(coarse, level);
+    std::size_t straddling = 0;
+    std::size_t thin = ThinCellsBruteForce(g, m.bvh, &straddling);
+    MarkResult r = MarkCells(m.field, g, m.bvh, every);
+    EXPECT_EQ(r.thickness, thin) << name << " level " << level;
+    EXPECT_EQ(r.straddling, straddling) << name << " level " << level;
+    thin_share.push_back(static_cast<double>(thin) / straddling);
+    ratio.push_back(static_cast<double>(thin) / g.cells.size());
+    std::printf(
+        "[ field ] %s level %d: %zu cells, %zu straddling, %zu without "
+        "interior neighbour\n",
+        name.c_str(), level, g.cells.size(), straddling, thin);
+    if (level > 0) {
+      EXPECT_LE(thin_share[level], thin_share[level - 1])
+          << name << " level " << level;
+    }
+  }
+  EXPECT_LT(thin_share.back(), 0.1) << name;
+  if (lc.warnings.empty()) {
+    EXPECT_LT(ratio[lc.level], o.alpha);
+  } else {
+    EXPECT_GE(ratio[lc.level], o.alpha);
+    EXPECT_TRUE(lc.warnings[0].code == "max_level" ||
+                lc.warnings[0].code == "max_cells");
+  }
+  ASSERT_GT(lc.level, 0) << "thin walls must need refinement";
+  EXPECT_GE(ratio[lc.level - 1], o.alpha);
+  EXPECT_DOUBLE_EQ(lc.ratio, ratio[lc.level]);
+  std::printf(
+      "[ field ] %s: thickness min %.4g est %.4g, coarse %.4g, level %d%s%s, "
+      "%.2f s\n",
+      name.c_str(), m.field.thickness_min, m.field.thickness_estimate,
+      coarse.coarse_size, lc.level, lc.warnings.empty() ? "" : ", warning: ",
+      lc.warnings.empty() ? "" : lc.warnings[0].message.c_str(), secs);
+}
+
+TEST(Field, ThinWalledScadExample019) {
+  CheckThinWalled("scad_example019.stl", 1.0 / 8, 3);
+}
+TEST(Field, ThinWalledFan) { CheckThinWalled("fan.stl", 1.0 / 5, 3); }
+
+// ---- mixed levels, sizing, budget, dump
+// ------------------------------------------------------
+
+// Coarse grid where cells chosen by `split` are replaced by their 27 children,
+// recursively down to level 2.
+void SplitInto(const grid::GridCell& c,
+               const std::function<bool(const grid::GridCell&)>& split,
+               std::vector<grid::GridCell>* out) {
+  if (c.level >= 2 || !split(c)) {
+    out->push_back(c);
+    return;
+  }
+  for (int d = 0; d < 27; ++d)
+    SplitInto({{3 * c.ijk[0] + d % 3, 3 * c.ijk[1] + (d / 3) % 3,
+                3 * c.ijk[2] + d / 9},
+               static_cast<uint8_t>(c.level + 1)},
+              split, out);
+}
+
+grid::Grid MixedGrid(const grid::Grid& coarse,
+                     const std::function<bool(const grid::GridCell&)>& split) {
+  grid::Grid g = coarse;
+  g.cells.clear();
+  for (const grid::GridCell& c : coarse.cells) SplitInto(c, split, &g.cells);
+  return g;
+}
+
+bool Touch(const Box3& a, const Box3& b) {
+  for (int c = 0; c < 3; ++c)
+    if (a.min[c] > b.max[c] + 1e-12 || b.min[c] > a.max[c] + 1e-12)
+      return false;
+  return true;
+}
+
+TEST(Field, MixedLevelThicknessMatchesBruteForce) {
+  // 0.4 thick plate: only level-2 cells (1/9) leave room for interior cells.
+  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
+  grid::Grid g = MixedGrid(coarse, [](const grid::GridCell& c) {
+    return c.level == 0 ? c.ijk[0] == 1 && c.ijk[1] == 1 : c.ijk[0] % 3 != 1;
+  });
+  std::size_t by_level[3] = {0, 0, 0};
+  for (const auto& c : g.cells) ++by_level[c.level];
+  ASSERT_GT(by_level[0] * by_level[1] * by_level[2], 0u);
+  FieldOptions o;
+  o.max_level = 3;
+  MarkResult r = MarkCells(m.field, g, m.bvh, o);
+  std::vector<uint8_t> strad(g.cells.size()), interior(g.cells.size());
+  for (std::size_t c = 0; c < g.cells.size(); ++c) {
+    Box3 b = TestCellBox(g, g.cells[c]);
+    strad[c] = m.bvh.BoxOverlapsAny(b);
+    interior[c] = !strad[c] && m.bvh.Inside({(b.min[0] + b.max[0]) / 2,
+                                             (b.min[1] + b.max[1]) / 2,
+                                             (b.min[2] + b.max[2]) / 2});
+  }
+  std::vector<uint32_t> want;
+  for (uint32_t c = 0; c < g.cells.size(); ++c) {
+    if (!strad[c]) continue;
+    bool ok = false;
+    for (uint32_t d = 0; d < g.cells.size() && !ok; ++d)
+      ok = d != c && interior[d] &&
+           Touch(TestCellBox(g, g.cells[c]), TestCellBox(g, g.cells[d]));
+    if (!ok) want.push_back(c);
+  }
+  EXPECT_EQ(r.cells, want);
+  EXPECT_EQ(r.thickness, want.size());
+  EXPECT_GT(want.size(), 0u);
+  EXPECT_LT(want.size(), static_cast<std::size_t>(
+                             std::count(strad.begin(), strad.end(), 1)));
+  // A shuffled cell list (lattice mode) marks the same cells.
+  grid::Grid u = TestUniformGrid(coarse, 1), shuffled = u;
+  std::reverse(shuffled.cells.begin(), shuffled.cells.end());
+  MarkResult ru = MarkCells(m.field, u, m.bvh, o),
+             rs = MarkCells(m.field, shuffled, m.bvh, o);
+  ASSERT_EQ(ru.cells.size(), rs.cells.size());
+  for (std::size_t i = 0; i < ru.cells.size(); ++i)
+    EXPECT_EQ(rs.cells[rs.cells.size() - 1 - i],
+              u.cells.size() - 1 - ru.cells[i]);
+}
+
+TEST(Field, SizingMarksWhereAsked) {
+  FieldOptions o;
+  o.min_layers = 1;
+  o.max_level = 3;
+  Surface s = BoxSurface({0.1, 0.1, 0.1}, {2.9, 2.9, 2.9}, 2);
+  features::Features f = features::IdentifyFeatures(s, {});
+  geometry::Bvh bvh(s);
+  grid::Grid g =
+      TestUniformGrid(TestCoarseGrid(BoundsOf(s), 1.0), 1);  // cells of 1/3
+  auto run = [&](const std::string& json) {
+    o.sizing_json = json;
+    FieldResult fr = BuildRefinementField(s, f, bvh, o);
+    EXPECT_EQ(fr.status, Status::kOk) << fr.message;
+    return MarkCells(fr.field, g, bvh, o);
+  };
+  EXPECT_EQ(run(R"({"global": 0.5})").sizing, 0u);
+  EXPECT_EQ(run(R"({"global": 0.2})").sizing, g.cells.size());
+  // A box region: exactly the cells whose closed box overlaps it.
+  MarkResult rb = run(
+      R"({"boxes": [{"min": [1.2, 1.2, 1.2], "max": [1.4, 1.4, 1.4], "size": 0.1}]})");
+  std::size_t want = 0;
+  for (const auto& c : g.cells)
+    want += Touch(TestCellBox(g, c), Box3{{1.2, 1.2, 1.2}, {1.4, 1.4, 1.4}});
+  EXPECT_EQ(rb.sizing, want);
+  EXPECT_GT(want, 0u);
+  // One SF: exactly the cells overlapping one of its triangles.
+  uint32_t sf = f.surface_id[0];
+  MarkResult rs = run("{\"surfaces\": [{\"id\": " + std::to_string(sf) +
+                      ", \"size\": 0.1}]}");
+  std::vector<uint32_t> cells;
+  for (uint32_t c = 0; c < g.cells.size(); ++c)
+    for (uint32_t t : bvh.BoxTriangles(TestCellBox(g, g.cells[c])))
+      if (f.surface_id[t] == sf) {
+        cells.push_back(c);
+        break;
+      }
+  EXPECT_EQ(rs.cells, cells);
+  EXPECT_GT(cells.size(), 0u);
+  // One curve: exactly the cells its segments cross (a cube edge: a line of
+  // cells).
+  MarkResult rc = run(R"({"curves": [{"id": 0, "size": 0.1}]})");
+  EXPECT_GT(rc.sizing, 0u);
+  EXPECT_LT(rc.sizing, rs.sizing);
+  // ChooseUniformLevel honours the global size: cells of 1/9 <= 0.2 < 1/3.
+  o.sizing_json = R"({"global": 0.2})";
+  FieldResult fr = BuildRefinementField(s, f, bvh, o);
+  EXPECT_EQ(
+      ChooseUniformLevel(fr.field, TestCoarseGrid(BoundsOf(s), 1.0), bvh, o)
+          .level,
+      2);
+}
+
+TEST(Field, CellBudgetCapsTheLevelWithWarning) {
+  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.15}, 3));
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
+  FieldOptions o;
+  o.max_level = 4;
+  o.max_cells = TestUniformCellCount(coarse, 1) + 1;
+  LevelChoice lc = ChooseUniformLevel(m.field, coarse, m.bvh, o);
+  EXPECT_EQ(lc.level, 1);
+  ASSERT_FALSE(lc.warnings.empty());
+  EXPECT_EQ(lc.warnings[0].code, "max_cells");
+  o.max_cells = 5e6;
+  o.max_level = 1;
+  lc = ChooseUniformLevel(m.field, coarse, m.bvh, o);
+  ASSERT_FALSE(lc.warnings.empty());
+  EXPECT_EQ(lc.warnings[0].code, "max_level");
+}
+
+TEST(Field, TargetLevelsAndVtk) {
+  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
+  std::vector<int> t = TargetLevels(m.field, coarse);
+  ASSERT_EQ(t.size(), coarse.cells.size());
+  // 0.4 thick / 3 layers -> cells of 1/9: level 2 where samples are, 0
+  // elsewhere.
+  EXPECT_EQ(*std::max_element(t.begin(), t.end()), 2);
+  EXPECT_EQ(*std::min_element(t.begin(), t.end()), 0);
+  std::string vtk = FieldVtk(m.field, &coarse);
+  EXPECT_NE(vtk.find("DATASET POLYDATA"), std::string::npos);
+  EXPECT_NE(vtk.find("target_level 1 "), std::string::npos);
+  char head[64];
+  std::snprintf(head, sizeof head, "POLYGONS %zu", 6 * coarse.cells.size());
+  EXPECT_NE(vtk.find(head), std::string::npos);
+  EXPECT_NE(FieldVtk(m.field, nullptr).find("POLYGONS 0 0"), std::string::npos);
+}
+
+TEST(Field, InvalidOptions) {
+  Surface s = BoxSurface({0, 0, 0}, {1, 1, 1}, 1);
+  features::Features f = features::IdentifyFeatures(s, {});
+  geometry::Bvh bvh(s);
+  FieldOptions o;
+  o.min_layers = 0;
+  EXPECT_EQ(BuildRefinementField(s, f, bvh, o).status, Status::kInvalidOption);
+  o = {};
+  o.curvature_angle_deg = -1;
+  EXPECT_EQ(BuildRefinementField(s, f, bvh, o).status, Status::kInvalidOption);
+}
+
+}  // namespace
+}  // namespace hex::field
