@@ -175,7 +175,7 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   }
   s.grid = grid::UniformGrid(coarse, lc.level);
   s.grid_info = {lc.level, h0, s.grid.CellSize(lc.level), coarse.dims, s.grid.cells.size(),
-                 lc.ratio, true};
+                 lc.ratio, lc.thickness, true};
   if (progress && !progress(Stage::kGrid, 0.8)) return Status::kCancelled;
   mesh::GridMeshResult gm = mesh::GridToHexMesh(s.grid);
   if (gm.status != Status::kOk) {

@@ -90,6 +90,14 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     w.EndArray();
     w.Key("cells").Int(g.cells);
     w.Key("marked_ratio").Number(g.marked_ratio);
+    w.Key("thickness_marked").Int(g.thickness_marked);
+    w.EndObject();
+    const field::RefinementField& f = s.field;
+    w.Key("field").BeginObject();
+    w.Key("curvature_sources").Int(f.source_points.size() / 3);
+    w.Key("thickness_samples").Int(f.sample_thickness.size());
+    w.Key("thickness_min").Number(f.thickness_min);
+    w.Key("thickness_estimate").Number(f.thickness_estimate);
     w.EndObject();
   }
   if (s.done[static_cast<int>(Stage::kCore)]) {

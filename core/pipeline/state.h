@@ -23,6 +23,7 @@ struct GridInfo {
   std::array<int32_t, 3> dims{}; ///< level-0 cells per axis
   std::size_t cells = 0;
   double marked_ratio = 0;       ///< refinement field's marked / all at the chosen level
+  std::size_t thickness_marked = 0;  ///< cells the thickness rule still marks there
   bool uniform = true;
 };
 
