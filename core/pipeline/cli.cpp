@@ -49,8 +49,9 @@ bool ParseFlag(const std::vector<std::string>& args, std::size_t* i, CliArgs* c,
   std::string name, value;
   if (!TakeValue(args, i, &name, &value, error)) return false;
   if (name == "stage") {
-    if (!ParseStage(value, &c->stage) || c->stage == Stage::kRead) {
-      *error = "--stage must be one of features, grid, core, matched, final (got '" + value + "')";
+    // read and features produce no hex mesh to write (--dump-features has the features).
+    if (!ParseStage(value, &c->stage) || c->stage < Stage::kGrid) {
+      *error = "--stage must be one of grid, core, matched, final (got '" + value + "')";
       return false;
     }
     return true;
@@ -146,7 +147,7 @@ std::string CliUsage() {
       "usage: hexmesh INPUT.stl -o OUTPUT.{vtk,vtu,mesh,msh,inp} [options]\n\n"
       "Adaptive all-hexahedral mesh of the solid bounded by an STL surface.\n\noptions:\n"
       "  -o FILE                output mesh; the format follows the extension\n"
-      "  --stage NAME           stop after features|grid|core|matched|final and write that\n"
+      "  --stage NAME           stop after grid|core|matched|final and write that\n"
       "                         stage's mesh (default final; stages this build lacks fall\n"
       "                         back to the last one it has, with a warning)\n"
       "  --report FILE.json     write the run report (see README)\n"

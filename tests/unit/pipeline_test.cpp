@@ -141,6 +141,7 @@ TEST(CliTest, ErrorsExitTwoAndWriteNothing) {
   EXPECT_EQ(RunCommandLine({"none.stl", "-o", "x.vtk"}, fs2.Io()), 2);
   EXPECT_EQ(RunCommandLine({"none.stl"}, fs2.Io()), 2);
   EXPECT_EQ(RunCommandLine({"a.stl", "-o", "x.vtk", "--stage", "bogus"}, fs2.Io()), 2);
+  EXPECT_EQ(RunCommandLine({"a.stl", "-o", "x.vtk", "--stage", "features"}, fs2.Io()), 2);
   EXPECT_EQ(RunCommandLine({"--help"}, fs2.Io()), 0);
   EXPECT_NE(fs2.out.find("--feature-angle"), std::string::npos);
 }
