@@ -61,8 +61,9 @@ class Pipeline {
   Status Load(const uint8_t* bytes, std::size_t n, const std::string& name,
               const ProgressFn& progress = nullptr);
 
-  /// Runs every stage up to and including `last` that is not already up to date.
-  /// kNotImplemented for a stage this core does not have; kCancelled when progress
+  /// Runs every stage up to and including `last` that is not already up to date. Stages
+  /// this build does not have (StageAvailable) are skipped: the run ends at the last one
+  /// it has, with kOk and the warning "stage_not_implemented". kCancelled when progress
   /// returned false (the pipeline stays usable; completed stages are kept).
   Status RunTo(Stage last, const ProgressFn& progress = nullptr);
 

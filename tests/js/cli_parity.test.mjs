@@ -1,0 +1,117 @@
+// The WASM CLI (node tools/hexmesh.mjs) and the native CLI (build/native/hexmesh) give the
+// same results: on every public model the same report (node and hex counts exactly,
+// quality figures to 1e-9; only stage timings may differ) and byte-identical mesh files;
+// on every bad file the same exit code and the same messages.
+// HEXMESH_PARITY_ARGS overrides the mesh options (default "--max-level 1", to keep the whole
+// JS suite within a few minutes on 2 cores).
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { test } from 'node:test';
+
+import {
+  BAD_DIR, NATIVE_CLI, PUBLIC_DIR, WASM_MODULE, jsonDiff, requireFile, runNative, runWasm,
+  stlFiles, stripTimings, tempDir, withoutTimings,
+} from './helpers.mjs';
+
+const MESH_ARGS = (process.env.HEXMESH_PARITY_ARGS ?? '--max-level 1').split(/\s+/).filter(Boolean);
+
+function checkBuilds() {
+  requireFile(NATIVE_CLI, 'build it with tools/build native');
+  requireFile(WASM_MODULE, 'build it with tools/build-wasm.sh');
+}
+
+/** Runs both CLIs on `stl`, each in its own folder with the same relative output names
+    (the CLI names its outputs in messages); returns both results. */
+async function runBoth(stl, dir) {
+  const outs = {}, cwd = {};
+  for (const kind of ['native', 'wasm']) {
+    cwd[kind] = path.join(dir, kind);
+    fs.mkdirSync(cwd[kind], { recursive: true });
+    outs[kind] = { mesh: path.join(cwd[kind], 'out.vtk'), report: path.join(cwd[kind], 'report.json') };
+  }
+  const args = [stl, '-o', 'out.vtk', '--report', 'report.json', ...MESH_ARGS];
+  const [native, wasm] = await Promise.all([runNative(args, { cwd: cwd.native }),
+                                            runWasm(args, { cwd: cwd.wasm })]);
+  return { native, wasm, outs };
+}
+
+function readIfExists(p) {
+  return fs.existsSync(p) ? fs.readFileSync(p) : null;
+}
+
+test('WASM and native CLI agree on every public model', async (t) => {
+  checkBuilds();
+  const dir = tempDir('hexmesh-parity-');
+  for (const stl of stlFiles(PUBLIC_DIR)) {
+    await t.test(path.basename(stl), async () => {
+      const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
+      assert.equal(wasm.code, native.code, `exit codes; wasm stderr:\n${wasm.stderr}`);
+      assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
+      if (native.code !== 0) return;
+      const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
+      const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
+      assert.ok(rn.mesh && rn.mesh.hexes > 0, 'native produced a mesh');
+      assert.equal(rw.mesh.nodes, rn.mesh.nodes);
+      assert.equal(rw.mesh.hexes, rn.mesh.hexes);
+      assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
+      assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
+                'mesh files are byte-identical');
+    });
+  }
+  fs.rmSync(dir, { recursive: true, force: true });
+});
+
+test('WASM and native CLI agree on every bad file (message and exit code)', async (t) => {
+  checkBuilds();
+  const dir = tempDir('hexmesh-bad-');
+  for (const stl of stlFiles(BAD_DIR)) {
+    await t.test(path.basename(stl), async () => {
+      const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
+      assert.equal(wasm.code, native.code, `exit codes; wasm stderr:\n${wasm.stderr}`);
+      assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
+      assert.equal(wasm.stdout, native.stdout);
+      if (native.code !== 0) {
+        assert.match(native.stderr, /hexmesh: error: /);
+        assert.equal(readIfExists(outs.wasm.mesh), null, 'no output file after an error');
+        return;
+      }
+      const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
+      const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
+      assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
+    });
+  }
+  fs.rmSync(dir, { recursive: true, force: true });
+});
+
+test('WASM and native CLI agree on usage and file errors and --help', async (t) => {
+  checkBuilds();
+  const sphere = path.join(PUBLIC_DIR, 'sphere.stl');
+  const cases = [
+    [], ['--help'], ['x.stl'], ['/nonexistent/model.stl', '-o', 'x.vtk'], [BAD_DIR, '-o', 'x.vtk'],
+    [sphere, '-o', 'x.txt'], [sphere], [sphere, '-o'], [sphere, 'second.stl', '-o', 'x.vtk'],
+    [sphere, '-o', 'x.vtk', '--max-level', '99'], [sphere, '-o', 'x.vtk', '--max-level'],
+    [sphere, '-o', 'x.vtk', '--feature-angle=abc'], [sphere, '-o', 'x.vtk', '--stage', 'read'],
+    [sphere, '-o', 'x.vtk', '--no-such-flag', '1'], [sphere, '-o', 'x.vtk', '-q'],
+    [sphere, '-o', 'x.vtk', '--sizing', '/nonexistent.json'],
+    [sphere, '-o', '/nonexistent/dir/x.vtk', '--max-level', '0'],
+    [sphere, '-o', 'x.vtk', '--max-level', '0', '--report', '/'],
+  ];
+  const dir = tempDir('hexmesh-usage-');
+  let k = 0;
+  for (const args of cases) {
+    await t.test(args.join(' ') || '(no arguments)', async () => {
+      const cwd = { native: path.join(dir, `${k}n`), wasm: path.join(dir, `${k}w`) };
+      k += 1;
+      fs.mkdirSync(cwd.native);
+      fs.mkdirSync(cwd.wasm);
+      const [native, wasm] = await Promise.all([runNative(args, { cwd: cwd.native }),
+                                                runWasm(args, { cwd: cwd.wasm })]);
+      assert.equal(wasm.code, native.code);
+      assert.equal(wasm.stdout, native.stdout);
+      assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
+      assert.deepEqual(fs.readdirSync(cwd.wasm), fs.readdirSync(cwd.native), 'same files written');
+    });
+  }
+  fs.rmSync(dir, { recursive: true, force: true });
+});
