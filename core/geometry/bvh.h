@@ -1,5 +1,6 @@
-// Bounding volume hierarchy over a Surface's triangles: the one spatial index every stage
-// after reading uses (closest point, rays, segments, boxes, inside/outside).
+// Bounding volume hierarchy over a Surface's triangles: the one spatial index
+// every stage after reading uses (closest point, rays, segments, boxes,
+// inside/outside).
 #pragma once
 
 #include <array>
@@ -13,71 +14,128 @@ namespace hex::geometry {
 
 using Vec3 = std::array<double, 3>;
 
+namespace internal {
+/// Traversal node (32 bytes). Boxes are float, rounded outward, so they contain
+/// the double-precision triangles. Siblings are stored side by side: an inner
+/// node's children are nodes first and first + 1.
+struct BvhNode {
+  float lo[3] = {0, 0, 0};
+  float hi[3] = {0, 0, 0};
+  uint32_t first =
+      0;  ///< leaf: first leaf-order entry; inner: left child index
+  uint32_t count = 0;  ///< leaf: number of triangles (1..4); inner: 0
+};
+/// Far-field data of a node for the winding number (same index as the node), 64
+/// bytes.
+struct BvhWinding {
+  float center[3] = {0, 0,
+                     0};  ///< area-weighted centroid of the triangles below
+  float dipole[3] = {
+      0, 0, 0};    ///< sum of area-weighted normals (0.5 * cross products)
+  float far2 = 0;  ///< (beta * radius)^2: beyond it the expansion is used
+  /// Second-order moment, row-major: sum over triangles of N_i * (centroid -
+  /// center)_j, N = 0.5 * cross product (Barill et al. 2018, order-2 term).
+  float moment[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+};
+}  // namespace internal
+
 struct ClosestHit {
-  int32_t triangle = -1;     ///< -1 when nothing within max_distance
-  Vec3 point{};              ///< closest point on the surface
-  Vec3 bary{};               ///< barycentric coordinates of `point` in `triangle`
+  int32_t triangle = -1;  ///< -1 when nothing within max_distance
+  Vec3 point{};           ///< closest point on the surface
+  Vec3 bary{};  ///< weights of the triangle's vertices 0, 1, 2: point = sum
+                ///< bary[k] v_k
   double distance2 = std::numeric_limits<double>::infinity();
 };
 
 struct RayHit {
-  int32_t triangle = -1;     ///< -1 for a miss
-  double t = std::numeric_limits<double>::infinity();  ///< hit = origin + t * dir
-  Vec3 bary{};
+  int32_t triangle = -1;  ///< -1 for a miss
+  double t =
+      std::numeric_limits<double>::infinity();  ///< hit = origin + t * dir
+  Vec3 bary{};  ///< weights of the triangle's vertices 0, 1, 2
 };
 
-/// Built once from a Surface (copies what it needs, so the Surface may go away).
-/// All queries are const and thread-compatible.
+/// Built once from a Surface (copies what it needs, so the Surface may go
+/// away). All queries are const and thread-compatible. Binned-SAH tree, at most
+/// 4 triangles per leaf; the tree depends only on the input (same on native and
+/// WebAssembly builds). Triangles with an out-of-range vertex index or a
+/// non-finite corner are left out of the index (never reported). Triangle ids
+/// in results are indices into surface.triangles.
 class Bvh {
  public:
   Bvh() = default;
   explicit Bvh(const Surface& surface);
 
-  std::size_t TriangleCount() const { return triangles_.size() / 3; }
+  std::size_t TriangleCount() const { return triangle_count_; }
   Box3 Bounds() const;
 
-  /// Closest point on the surface to p, searching within sqrt(max_distance2).
-  ClosestHit Closest(const Vec3& p,
-                     double max_distance2 = std::numeric_limits<double>::infinity()) const;
+  /// Closest point on the surface to p, searching within sqrt(max_distance2) (a
+  /// triangle at exactly that distance counts). Exact point-triangle distance;
+  /// ties go to the lowest triangle id. triangle = -1 when nothing is that
+  /// close.
+  ClosestHit Closest(
+      const Vec3& p,
+      double max_distance2 = std::numeric_limits<double>::infinity()) const;
 
-  /// First hit of the ray origin + t*dir with t in (t_min, t_max]; dir need not be unit.
+  /// First hit of the ray origin + t*dir with t in (t_min, t_max]; dir need not
+  /// be unit. Watertight test (Woop et al. 2013): both orientations hit; a ray
+  /// through a shared edge or vertex never slips between triangles. Equal t:
+  /// the lowest triangle id.
   RayHit FirstHit(const Vec3& origin, const Vec3& dir, double t_min = 0,
                   double t_max = std::numeric_limits<double>::infinity()) const;
 
-  /// First hit in each direction along the line: {hit with t > 0, hit with t < 0 (t < 0)}.
-  std::array<RayHit, 2> FirstHitBothWays(const Vec3& origin, const Vec3& dir) const;
+  /// First hit in each direction along the line: {hit with t > 0, hit with t <
+  /// 0 (t < 0)}.
+  std::array<RayHit, 2> FirstHitBothWays(const Vec3& origin,
+                                         const Vec3& dir) const;
 
-  /// All triangles crossed by segment [a, b], sorted by t in [0, 1].
+  /// All triangles crossed by segment [a, b], sorted by t in [0, 1] (then by
+  /// triangle id). A crossing through an edge or vertex shared by k triangles
+  /// is reported k times (once per triangle, with nearly equal t); callers
+  /// counting crossings must merge those.
   std::vector<RayHit> SegmentHits(const Vec3& a, const Vec3& b) const;
 
-  /// Triangles overlapping the closed box (exact separating-axis test), ascending ids.
+  /// Triangles overlapping the closed box (exact separating-axis test),
+  /// ascending ids.
   std::vector<uint32_t> BoxTriangles(const Box3& box) const;
   /// True when any triangle overlaps the box (same test, stops at the first).
   bool BoxOverlapsAny(const Box3& box) const;
 
-  /// Generalised winding number of the surface at p (Jacobson et al. 2013), evaluated
-  /// hierarchically (Barill et al. 2018: far clusters by their dipole expansion, near
-  /// triangles exactly). ~1 inside a closed outward shell, ~0 outside, ~0.5 on it.
+  /// Generalised winding number of the surface at p (Jacobson et al. 2013),
+  /// evaluated hierarchically (Barill et al. 2018): clusters whose centre is
+  /// farther than beta = 2 radii by their expansion to second order (dipole +
+  /// moment), near triangles exactly (Van Oosterom-Strackee solid angles). ~1
+  /// inside a closed outward shell, ~0 outside, ~0.5 on it; k inside k
+  /// nested/overlapping shells. Accuracy: the truncated expansion at beta = 2
+  /// has errors of about 1e-2 (mean ~0.01, max ~0.06 measured on spheres and
+  /// tori), enough for inside/outside; use WindingNumberWithBeta for more.
   double WindingNumber(const Vec3& p) const;
 
-  /// Robust inside test: WindingNumber(p) >= 0.5. Correct for points off the surface by
-  /// more than ~1e-6 of the diagonal, for small holes, and for overlapping shells (union).
-  bool Inside(const Vec3& p) const { return WindingNumber(p) >= 0.5; }
+  /// Same with a chosen acceptance ratio beta (>= 1.5; smaller values are
+  /// raised to 1.5). The error falls roughly like 1/beta^2 and the cost grows
+  /// like beta^2 (beta = 16: errors below 1e-3 on the test shapes); a huge beta
+  /// gives the exact sum.
+  double WindingNumberWithBeta(const Vec3& p, double beta) const;
+
+  /// Robust inside test: winding number >= 0.5. When the fast value is within
+  /// 0.25 of 0.5 (only near holes, open parts or the surface itself) it is
+  /// recomputed with beta = 16. Correct for points off a closed surface by more
+  /// than ~1e-6 of the diagonal, for small holes, and for overlapping shells
+  /// (union).
+  bool Inside(const Vec3& p) const;
 
  private:
-  struct Node {
-    Box3 box;
-    uint32_t first = 0;   ///< leaf: first index into order_; inner: left child
-    uint32_t count = 0;   ///< leaf: number of triangles; inner: 0
-    uint32_t right = 0;   ///< inner: right child
-    Vec3 dipole_center{}; ///< area-weighted centroid of the triangles below
-    Vec3 dipole{};        ///< sum of area-weighted normals (0.5 * cross products)
-    double radius = 0;    ///< max distance from dipole_center to a triangle corner
-  };
-  std::vector<double> positions_;
-  std::vector<uint32_t> triangles_;
-  std::vector<uint32_t> order_;  ///< triangle ids in leaf order
-  std::vector<Node> nodes_;
+  double ExactLeafWinding(const internal::BvhNode& node, const Vec3& p) const;
+  /// Winding number with the far-field radius scaled by sqrt(far_scale2).
+  double Winding(const Vec3& p, double far_scale2) const;
+  bool TriangleHitsBox(uint32_t entry, const Box3& box) const;
+
+  std::size_t triangle_count_ = 0;
+  Box3 bounds_;                    ///< exact bounds of the indexed triangles
+  std::vector<double> positions_;  ///< copy of surface.positions
+  std::vector<uint32_t> tri_;      ///< 3 vertex ids per leaf-order entry
+  std::vector<uint32_t> order_;  ///< original triangle id per leaf-order entry
+  std::vector<internal::BvhNode> nodes_;
+  std::vector<internal::BvhWinding> winding_;
 };
 
 }  // namespace hex::geometry
