@@ -21,17 +21,17 @@ namespace internal {
 struct BvhNode {
   float lo[3] = {0, 0, 0};
   float hi[3] = {0, 0, 0};
-  uint32_t first =
-      0;  ///< leaf: first leaf-order entry; inner: left child index
+  /// Leaf: first leaf-order entry; inner: left child index.
+  uint32_t first = 0;
   uint32_t count = 0;  ///< leaf: number of triangles (1..4); inner: 0
 };
 /// Far-field data of a node for the winding number (same index as the node), 64
 /// bytes.
 struct BvhWinding {
-  float center[3] = {0, 0,
-                     0};  ///< area-weighted centroid of the triangles below
-  float dipole[3] = {
-      0, 0, 0};    ///< sum of area-weighted normals (0.5 * cross products)
+  /// Area-weighted centroid of the triangles below.
+  float center[3] = {0, 0, 0};
+  /// Sum of area-weighted normals (0.5 * cross products).
+  float dipole[3] = {0, 0, 0};
   float far2 = 0;  ///< (beta * radius)^2: beyond it the expansion is used
   /// Second-order moment, row-major: sum over triangles of N_i * (centroid -
   /// center)_j, N = 0.5 * cross product (Barill et al. 2018, order-2 term).
@@ -42,15 +42,15 @@ struct BvhWinding {
 struct ClosestHit {
   int32_t triangle = -1;  ///< -1 when nothing within max_distance
   Vec3 point{};           ///< closest point on the surface
-  Vec3 bary{};  ///< weights of the triangle's vertices 0, 1, 2: point = sum
-                ///< bary[k] v_k
+  /// Weights of the triangle's vertices 0, 1, 2: point = sum bary[k] * v_k.
+  Vec3 bary{};
   double distance2 = std::numeric_limits<double>::infinity();
 };
 
 struct RayHit {
   int32_t triangle = -1;  ///< -1 for a miss
-  double t =
-      std::numeric_limits<double>::infinity();  ///< hit = origin + t * dir
+  /// Hit point = origin + t * dir.
+  double t = std::numeric_limits<double>::infinity();
   Vec3 bary{};  ///< weights of the triangle's vertices 0, 1, 2
 };
 
