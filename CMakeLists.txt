@@ -15,6 +15,10 @@ option(HEXMESH_FUZZ "Build the libFuzzer targets (clang only)" OFF)
 # Same floating-point contraction rules natively and in WebAssembly, so both builds give
 # the same numbers (geogram's Emscripten settings do the same).
 add_compile_options(-ffp-contract=off -Wall -Wextra)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 false positives on std::vector inserts at -O3 (GCC bugs 105329, 105651).
+  add_compile_options(-Wno-restrict -Wno-stringop-overflow)
+endif()
 if(HEXMESH_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
