@@ -86,7 +86,7 @@ def bad_files(tmp):
               and not os.path.exists(out))
         check("reject " + name, ok, "exit %d, stderr %r" % (p.returncode, p.stderr))
     for name, code in REPAIR.items():
-        p, out, rep = mesh(os.path.join(BAD, name), tmp, ["--max-level", "1"])
+        p, out, rep = mesh(os.path.join(BAD, name), tmp)
         if p.returncode != 0:
             check("repair " + name, False, "exit %d: %s" % (p.returncode, p.stderr))
             continue
