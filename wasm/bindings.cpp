@@ -137,10 +137,6 @@ val RunTo(int id, std::string stage_name, val progress) {
     Stage stage;
     if (!StageFromName(stage_name, false, &stage))
       return UnknownStage(stage_name);
-    if (!p->Done(Stage::kRead)) {
-      return StatusOut(Status::kEmptyInput,
-                       "no model loaded: pass the STL bytes first");
-    }
     Status s = p->RunTo(stage, ProgressFromJs(progress));
     return StatusOut(s, s == Status::kOk ? "" : p->LastMessage());
   });

@@ -10,6 +10,9 @@
 namespace hex::field {
 namespace {
 
+/** Most curvature source points placed along one edge. */
+constexpr int kMaxEdgeSources = 64;
+
 using geometry::Vec3;
 constexpr double kPi = 3.14159265358979323846;
 
@@ -77,9 +80,12 @@ std::vector<double> CurvatureSources(const Surface& s,
       }
       Vec3 pa = Point(s, a), d = Sub(Point(s, b), pa);
       double shortest = ShortestEdge(s, t, n);
-      long count =
-          shortest > 0 ? std::max(1L, std::lround(Length(d) / shortest)) : 1;
-      for (long i = 0; i < count; ++i) {
+      // The paper's count (edge length / shortest edge), capped: a sliver next to a long
+      // edge would otherwise ask for millions of points, and a cell only needs two.
+      int64_t count = shortest > 0 ? std::max<int64_t>(1, std::llround(std::min(
+                                         Length(d) / shortest, double(kMaxEdgeSources))))
+                                   : 1;
+      for (int64_t i = 0; i < count; ++i) {
         double u = (i + 0.5) / count;
         for (int c = 0; c < 3; ++c) edge_points.push_back(pa[c] + u * d[c]);
       }
@@ -165,8 +171,8 @@ void ThicknessSummary(double q, RefinementField* field) {
 
 /** Rejects option values the criteria cannot use. */
 bool CheckOptions(const FieldOptions& o, std::string* message) {
-  if (!(o.curvature_angle_deg >= 0 && o.curvature_angle_deg < 180))
-    *message = "curvature-angle must be in [0, 180) degrees";
+  if (!(o.curvature_angle_deg >= 0 && o.curvature_angle_deg <= 180))
+    *message = "curvature-angle must be in [0, 180] degrees";
   else if (o.min_layers < 1)
     *message = "min-layers must be >= 1";
   else if (o.max_level < 0 || o.max_level > 12)

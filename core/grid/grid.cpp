@@ -19,15 +19,28 @@ Box3 Grid::CellBox(const GridCell& c) const {
   return b;
 }
 
+namespace {
+
+/** Level-0 cells along axis a (at least 1), in double. */
+double AxisCells(const Box3& bbox, double coarse_size, int a) {
+  double extent = std::max(0.0, bbox.max[a] - bbox.min[a]);
+  return std::max(1.0, std::ceil(extent / coarse_size - 1e-9) + 1);
+}
+
+}  // namespace
+
+double CoarseCellCount(const Box3& bbox, double coarse_size) {
+  return AxisCells(bbox, coarse_size, 0) * AxisCells(bbox, coarse_size, 1) *
+         AxisCells(bbox, coarse_size, 2);
+}
+
 Grid CoarseGrid(const Box3& bbox, double coarse_size) {
   Grid g;
   g.coarse_size = coarse_size;
   for (int a = 0; a < 3; ++a) {
-    double extent = std::max(0.0, bbox.max[a] - bbox.min[a]);
     // At least half a cell of margin on each side, so every surface point is strictly
     // inside the grid and the outermost cells are outside the solid.
-    int n = static_cast<int>(std::ceil(extent / coarse_size - 1e-9)) + 1;
-    g.dims[a] = std::max(n, 1);
+    g.dims[a] = static_cast<int32_t>(std::min(AxisCells(bbox, coarse_size, a), 1e9));
     double center = 0.5 * (bbox.min[a] + bbox.max[a]);
     g.origin[a] = center - 0.5 * g.dims[a] * coarse_size;
   }

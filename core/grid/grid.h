@@ -28,9 +28,14 @@ struct Grid {
   Box3 CellBox(const GridCell& c) const;
 };
 
-/// Level-0 box for a surface: the bounding box grown by one coarse cell on every side (so
-/// the solid is strictly inside), cells of edge `coarse_size`.
+/// Level-0 box for a surface: the bounding box plus at least half a cell on every side (so
+/// the solid is strictly inside), cells of edge `coarse_size`, centred on the box.
+/// Precondition: CoarseCellCount(bbox, coarse_size) fits the caller's cell budget.
 Grid CoarseGrid(const Box3& bbox, double coarse_size);
+
+/// Number of cells CoarseGrid(bbox, coarse_size) would have, computed in double (so the
+/// caller can check a budget before anything is allocated).
+double CoarseCellCount(const Box3& bbox, double coarse_size);
 
 /// Every level-0 cell of `coarse` subdivided `level` times (27^level children each).
 Grid UniformGrid(const Grid& coarse, int level);

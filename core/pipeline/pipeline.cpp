@@ -1,6 +1,8 @@
 #include "core/pipeline/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <exception>
 #include <new>
 
@@ -13,6 +15,7 @@
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
+#include "core/util/json.h"
 
 namespace hex::pipeline {
 
@@ -52,6 +55,17 @@ FeatureView MakeFeatureView(const Surface& s, const features::Features& f) {
   return v;
 }
 
+/** Marks stages [from, end) as not done and frees their results, so nothing stale can be
+ *  read and the old meshes do not double the peak memory of the next run. */
+void Invalidate(Pipeline::State& s, int from) {
+  for (int i = std::max(from, 0); i < kStageCount; ++i) {
+    s.done[i] = false;
+    s.meshes[i] = HexMesh{};
+    s.quality[i] = quality::QualitySummary{};
+    s.warnings[i].clear();
+  }
+}
+
 double Now() {
   using namespace std::chrono;
   return duration<double>(steady_clock::now().time_since_epoch()).count();
@@ -81,7 +95,7 @@ Status Pipeline::SetOptions(const MeshOptions& options, std::string* message) {
   if (st != Status::kOk) return st;
   int first = FirstAffectedStage(s_->options, options);
   s_->options = options;
-  for (int i = first; i < kStageCount; ++i) s_->done[i] = false;
+  Invalidate(*s_, first);
   return Status::kOk;
 }
 
@@ -92,12 +106,18 @@ Status Pipeline::Load(const uint8_t* bytes, std::size_t n, const std::string& na
   s_->bytes.assign(bytes, bytes + n);
   s_->name = name;
   s_->loaded = true;
-  s_->done.fill(false);
+  Invalidate(*s_, 0);
   Status st = RunTo(Stage::kRead, progress);
   if (st != Status::kOk) {
     s_->loaded = false;
     s_->bytes.clear();
     s_->bytes.shrink_to_fit();
+    s_->surface = Surface{};
+    s_->stats = SurfaceStats{};
+    s_->bvh.reset();
+    s_->features = features::Features{};
+    s_->feature_view = FeatureView{};
+    s_->grid = grid::Grid{};
   }
   return st;
 }
@@ -163,6 +183,18 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   s.warnings[2] = std::move(fr.warnings);
   if (progress && !progress(Stage::kGrid, 0.3)) return Status::kCancelled;
   double h0 = s.options.size > 0 ? s.options.size : grid::DefaultCoarseSize(s.stats.bbox);
+  // Check the budget before anything is allocated (a tiny --size would ask for billions).
+  double coarse_cells = grid::CoarseCellCount(s.stats.bbox, h0);
+  if (!(coarse_cells <= s.options.max_cells)) {
+    std::string size_text, cells_text;
+    util::AppendJsonNumber(h0, &size_text);
+    util::AppendJsonNumber(std::round(coarse_cells), &cells_text);
+    s.message = "with --size " + size_text + " the coarsest grid alone would have " +
+                cells_text + " cells, over --max-cells " +
+                std::to_string(static_cast<long long>(s.options.max_cells)) +
+                "; use a larger --size";
+    return Status::kTooManyCells;
+  }
   grid::Grid coarse = grid::CoarseGrid(s.stats.bbox, h0);
   field::LevelChoice lc = field::ChooseUniformLevel(s.field, coarse, *s.bvh, fo);
   for (Warning& w : lc.warnings) s.warnings[2].push_back(std::move(w));
@@ -190,6 +222,12 @@ Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageProgress(progress, Stage::kCore));
   if (cr.status != Status::kOk) {
     s.message = cr.message;
+    const Box3& b = s.stats.bbox;
+    double scale = std::max({b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]});
+    if (cr.status == Status::kEmptyInput && !(s.stats.volume > 1e-9 * scale * scale * scale)) {
+      s.message = "the surface encloses no volume (" + std::to_string(s.stats.volume) +
+                  "): a flat or open sheet has no inside to mesh";
+    }
     return cr.status;
   }
   s.core_info = {cr.inside_cells, cr.removed_for_manifold};
@@ -244,7 +282,7 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
   for (int i = 0; i <= static_cast<int>(last) && s.status == Status::kOk; ++i) {
     Stage st = static_cast<Stage>(i);
     if (s.done[i] || !StageAvailable(st)) continue;
-    for (int j = i; j < kStageCount; ++j) s.done[j] = false;
+    Invalidate(s, i);
     if (progress && !progress(st, 0)) {
       s.status = Status::kCancelled;
       break;

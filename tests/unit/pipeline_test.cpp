@@ -116,6 +116,40 @@ TEST(PipelineTest, BadBytesThenGoodBytes) {
   EXPECT_EQ(p.RunTo(Stage::kCore), Status::kOk);
 }
 
+TEST(PipelineTest, TinySizeIsRefusedBeforeAllocating) {
+  std::string stl = BoxStl();
+  Pipeline p;
+  ASSERT_EQ(p.Load(reinterpret_cast<const uint8_t*>(stl.data()), stl.size(), "box.stl"),
+            Status::kOk);
+  MeshOptions o;
+  o.size = 1e-12;
+  std::string msg;
+  ASSERT_EQ(p.SetOptions(o, &msg), Status::kOk);
+  EXPECT_EQ(p.RunTo(Stage::kCore), Status::kTooManyCells);
+  EXPECT_NE(p.LastMessage().find("--size"), std::string::npos) << p.LastMessage();
+  EXPECT_EQ(p.MeshOf(Stage::kGrid).HexCount(), 0u);
+}
+
+TEST(PipelineTest, FailedRunsLeaveNoStaleResults) {
+  std::string stl = BoxStl();
+  Pipeline p;
+  ASSERT_EQ(p.Load(reinterpret_cast<const uint8_t*>(stl.data()), stl.size(), "box.stl"),
+            Status::kOk);
+  ASSERT_EQ(p.RunTo(Stage::kCore), Status::kOk);
+  ASSERT_GT(p.MeshOf(Stage::kCore).HexCount(), 0u);
+  MeshOptions o;
+  o.max_cells = 10;
+  std::string msg;
+  ASSERT_EQ(p.SetOptions(o, &msg), Status::kOk);
+  EXPECT_EQ(p.RunTo(Stage::kCore), Status::kTooManyCells);
+  EXPECT_EQ(p.MeshOf(Stage::kGrid).HexCount(), 0u);
+  EXPECT_EQ(p.MeshOf(Stage::kCore).HexCount(), 0u);
+  const uint8_t junk[] = {'x'};
+  EXPECT_NE(p.Load(junk, 1, "junk.stl"), Status::kOk);
+  EXPECT_EQ(p.InputSurface().TriangleCount(), 0u);
+  EXPECT_EQ(p.Features().surfaces, 0u);
+}
+
 TEST(CliTest, MeshesAndReports) {
   FakeFs fs;
   fs.files["box.stl"] = BoxStl();
