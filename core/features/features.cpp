@@ -1,6 +1,7 @@
 // Feature identification, paper section 2.1 (see features.h for the
 // definitions).
 #include "core/features/features.h"
+#include "core/geometry/vec3.h"
 
 #include <algorithm>
 #include <array>
@@ -11,20 +12,11 @@
 namespace hex::features {
 namespace {
 
-using Vec = std::array<double, 3>;
+using Vec = geometry::Vec3;
+using geometry::Dot;
+using geometry::Point;
+using geometry::Sub;
 constexpr double kPi = 3.14159265358979323846;
-
-/** Vertex v of the surface as a vector. */
-Vec Point(const Surface& s, uint32_t v) {
-  return {s.positions[3 * v], s.positions[3 * v + 1], s.positions[3 * v + 2]};
-}
-
-Vec Sub(const Vec& a, const Vec& b) {
-  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-}
-double Dot(const Vec& a, const Vec& b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
 
 /** Unit normal of every triangle (zero for a zero-area triangle). */
 std::vector<Vec> TriangleNormals(const Surface& s) {

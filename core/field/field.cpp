@@ -1,6 +1,7 @@
 // Building the refinement field (paper section 2.2): curvature source points,
 // thickness samples, sizing spec. Marking cells with it is in mark.cpp.
 #include "core/field/field.h"
+#include "core/geometry/vec3.h"
 
 #include <algorithm>
 #include <cmath>
@@ -13,23 +14,13 @@ namespace {
 /** Most curvature source points placed along one edge. */
 constexpr int kMaxEdgeSources = 64;
 
+using geometry::Cross;
+using geometry::Dot;
+using geometry::Length;
+using geometry::Point;
+using geometry::Sub;
 using geometry::Vec3;
 constexpr double kPi = 3.14159265358979323846;
-
-Vec3 Point(const Surface& s, uint32_t v) {
-  return {s.positions[3 * v], s.positions[3 * v + 1], s.positions[3 * v + 2]};
-}
-Vec3 Sub(const Vec3& a, const Vec3& b) {
-  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-}
-double Dot(const Vec3& a, const Vec3& b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-double Length(const Vec3& a) { return std::sqrt(Dot(a, a)); }
-Vec3 Cross(const Vec3& u, const Vec3& w) {
-  return {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
-          u[0] * w[1] - u[1] * w[0]};
-}
 
 /** Unnormalised normal (twice the area) of triangle t. */
 Vec3 AreaNormal(const Surface& s, std::size_t t) {
