@@ -11,6 +11,10 @@
 namespace hex::mesh {
 namespace {
 
+/** Distance to the surface, relative to the cell edge, below which a grid point counts as
+ *  on the surface. */
+constexpr double kOnSurface = 1e-6;
+
 /** A uniform lattice of n[0] x n[1] x n[2] cells of edge h from origin. */
 struct Lattice {
   std::array<int64_t, 3> n{};
@@ -232,6 +236,15 @@ void FloodFar(const Lattice& lat, int64_t seed, uint8_t in, const std::vector<ui
   }
 }
 
+/** Strictly inside: winding number >= 0.5 and farther than `tol` from the surface. A
+ *  point on the surface (a model face lying on a grid plane) counts as outside, so the
+ *  answer does not hang on the last bit of a winding number of 0.5, which can differ
+ *  between math libraries (native glibc vs WebAssembly musl atan2). */
+bool StrictlyInside(const geometry::Bvh& bvh, const geometry::Vec3& p, double tol) {
+  if (!bvh.Inside(p)) return false;
+  return bvh.Closest(p, tol * tol).triangle < 0;
+}
+
 /** Inside flag per lattice node: near nodes by their own winding number, far regions by
  *  one evaluation each. False when cancelled. */
 bool ClassifyNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell,
@@ -245,7 +258,8 @@ bool ClassifyNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell,
       for (int64_t i = 0; i <= lat.n[0]; ++i) {
         int64_t v = lat.Node(i, j, k);
         if ((*inside)[v] != 255) continue;
-        uint8_t in = bvh.Inside(lat.NodePoint(i, j, k)) ? 1 : 0;
+        geometry::Vec3 x = lat.NodePoint(i, j, k);
+        uint8_t in = (near[v] ? StrictlyInside(bvh, x, kOnSurface * lat.h) : bvh.Inside(x)) ? 1 : 0;
         if (near[v]) {
           (*inside)[v] = in;
         } else {
@@ -294,7 +308,8 @@ CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geo
         if (!all_in) continue;
         geometry::Vec3 c = lat.NodePoint(i, j, k);
         for (double& x : c) x += 0.5 * lat.h;
-        if (!near_cell[lat.Cell(i, j, k)] || bvh.Inside(c)) keep[lat.Cell(i, j, k)] = 1;
+        if (!near_cell[lat.Cell(i, j, k)] || StrictlyInside(bvh, c, kOnSurface * lat.h))
+          keep[lat.Cell(i, j, k)] = 1;
       }
   if (progress && !progress(0.9)) {
     r.status = Status::kCancelled;

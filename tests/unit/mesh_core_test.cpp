@@ -68,6 +68,21 @@ TEST(CoreMeshTest, BoxGivesExactCellCountAndPerfectQuality) {
   EXPECT_NEAR(q.min_scaled_jacobian, 1.0, 1e-12);
 }
 
+// Faces of the model on grid planes: grid points on the surface count as outside, whatever
+// the last bit of their winding number (which differs between math libraries).
+TEST(CoreMeshTest, FacesOnGridPlanesAreOutside) {
+  const double e = 5.0 / 3.0;  // with coarse size 1, level-1 planes fall on 0 and 5/3
+  Surface s = testing::Box({0, 0, 0}, {e, e, e});
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 1.0), 1);
+  ASSERT_NEAR(g.origin[0], -2.0 / 3.0, 1e-12);
+  mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  // Cells [i/3 - 2/3, (i+1)/3 - 2/3] with corners strictly inside (0, 5/3): i = 3..5.
+  EXPECT_EQ(r.mesh.HexCount(), 27u);
+}
+
 TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
   Box3 b;
   b.min = {0, 0, 0};
