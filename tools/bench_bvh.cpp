@@ -174,6 +174,10 @@ void BenchSurface(const char* name, const Surface& s, std::size_t nq) {
   auto closest = [&](const Vec3& q) { return bvh.Closest(q).distance2; };
   auto winding = [&](const Vec3& q) { return bvh.WindingNumber(q); };
   TimeQueries("Closest, |offset| <= 0.1% diag, random order", close, closest);
+  // Same points, spatially coherent order (as a grid sweep issues them); the
+  // random-order row above is the issue-3 figure.
+  TimeQueries("Closest, |offset| <= 0.1% diag, Morton order",
+              MortonSorted(close), closest);
   TimeQueries("Closest, |offset| <= 1% diag, random order", near, closest);
   TimeQueries("Closest, |offset| <= 1% diag, Morton order", near_z, closest);
   TimeQueries("Closest, uniform in bbox, random order", box, closest);

@@ -13,8 +13,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <utility>
 
 #include "core/geometry/bvh_internal.h"
+
+#if defined(__linux__) && !defined(__EMSCRIPTEN__)
+#include <sys/mman.h>
+#endif
 
 namespace hex::geometry {
 namespace {
@@ -26,10 +31,17 @@ using internal::Norm2;
 using internal::Sub;
 
 constexpr uint32_t kLeafSize = 4;
+/// Entries of Bvh::tri_ per leaf-order triangle: 3 vertex ids, then the
+/// original triangle id.
+constexpr uint32_t kTriStride = 4;
+constexpr std::size_t kCacheLine = 64;
+#if defined(__linux__) && !defined(__EMSCRIPTEN__)
+/// Arrays of at least this size get transparent huge pages (Linux only).
+constexpr std::size_t kHugePage = std::size_t(2) << 20;
+#endif
 constexpr int kBins = 16;
 constexpr uint32_t kMaxSahDepth = 64;  ///< deeper nodes split at the median
 constexpr int kStackSize = 128;  ///< > kMaxSahDepth + log2(2^32 / kLeafSize)
-constexpr uint32_t kNoParent = 0xffffffffu;
 /// Far-field acceptance: a node is far when |p - c| > beta * radius.
 constexpr double kWindingBeta = 2.0;
 constexpr double kMinBeta = 1.5;
@@ -50,6 +62,51 @@ inline Vec3 VertexAt(const double* pos, uint32_t v) {
 
 using internal::BvhNode;
 using internal::BvhWinding;
+
+/** Cache-line aligned storage; on Linux, blocks of at least kHugePage bytes are
+ * huge-page aligned and advised as such (fewer page faults and TLB misses).
+ */
+void* AllocateBig(std::size_t bytes) {
+#if defined(__linux__) && !defined(__EMSCRIPTEN__)
+  if (bytes >= kHugePage) {
+    const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+    void* p = ::operator new(rounded, std::align_val_t(kHugePage));
+    madvise(p, rounded, MADV_HUGEPAGE);  // a hint; failure is harmless
+    return p;
+  }
+#endif
+  return ::operator new(bytes, std::align_val_t(kCacheLine));
+}
+
+/** Releases a block of AllocateBig(bytes). */
+void FreeBig(void* p, std::size_t bytes) {
+#if defined(__linux__) && !defined(__EMSCRIPTEN__)
+  if (bytes >= kHugePage) {
+    ::operator delete(p, std::align_val_t(kHugePage));
+    return;
+  }
+#else
+  (void)bytes;
+#endif
+  ::operator delete(p, std::align_val_t(kCacheLine));
+}
+
+/** std::allocator replacement for the large build-time arrays. */
+template <class T>
+struct BigAllocator {
+  using value_type = T;
+  BigAllocator() = default;
+  template <class U>
+  BigAllocator(const BigAllocator<U>&) {}
+  T* allocate(std::size_t n) {
+    return static_cast<T*>(AllocateBig(n * sizeof(T)));
+  }
+  void deallocate(T* p, std::size_t n) { FreeBig(p, n * sizeof(T)); }
+  bool operator==(const BigAllocator&) const { return true; }
+  bool operator!=(const BigAllocator&) const { return false; }
+};
+template <class T>
+using BigVector = std::vector<T, BigAllocator<T>>;
 
 /** Float box used during the build; node boxes are unions of these. */
 struct Aabb {
@@ -111,7 +168,7 @@ struct Prim {
   float box[6];  ///< outward-rounded bounds: lo xyz, hi xyz
   uint32_t id;
 };
-using Prims = std::vector<Prim>;
+using Prims = BigVector<Prim>;
 
 /** Build records of the usable triangles; grows `bounds` by their exact
  * corners. */
@@ -297,10 +354,13 @@ struct BuildTask {
 /** Top-down build with an explicit stack. Node 0 is the root, node 1 unused,
  * and each split appends its two children side by side. Leaves list their
  * triangles by id. */
-std::vector<BvhNode> BuildTree(Prims& prims) {
-  std::vector<BvhNode> nodes;
-  if (prims.empty()) return nodes;
-  nodes.reserve(prims.size() / 2 + 2);
+template <class NodeVec>
+void BuildTree(Prims& prims, NodeVec& nodes) {
+  nodes.clear();
+  if (prims.empty()) return;
+  // A leaf holds >= 1 triangle, so 2 * n slots always suffice; untouched
+  // capacity costs address space only (no reallocation copies).
+  nodes.reserve(2 * prims.size() + 2);
   nodes.emplace_back();
   const uint32_t n = static_cast<uint32_t>(prims.size());
   std::vector<BuildTask> stack = {{0, n, 0, 0, BoundsOf(prims, 0, n)}};
@@ -327,7 +387,6 @@ std::vector<BvhNode> BuildTree(Prims& prims) {
     stack.push_back({mid, task.end, task.depth + 1, child + 1, right});
     stack.push_back({task.begin, mid, task.depth + 1, child, left});
   }
-  return nodes;
 }
 
 /** Area and radius of a node's triangles, kept beside BvhWinding while building
@@ -353,8 +412,9 @@ Extent LeafWinding(const double* pos, const uint32_t* tri, uint32_t count,
   Vec3 weighted{}, dipole{}, center{};
   Vec3 normal[kLeafSize], centroid[kLeafSize];
   for (uint32_t i = 0; i < count; ++i) {
-    const Vec3 a = VertexAt(pos, tri[3 * i]), b = VertexAt(pos, tri[3 * i + 1]);
-    const Vec3 c = VertexAt(pos, tri[3 * i + 2]);
+    const uint32_t* t = &tri[kTriStride * i];
+    const Vec3 a = VertexAt(pos, t[0]), b = VertexAt(pos, t[1]);
+    const Vec3 c = VertexAt(pos, t[2]);
     normal[i] = internal::Scale(Cross(Sub(b, a), Sub(c, a)), 0.5);
     centroid[i] =
         internal::Scale(internal::Add(a, internal::Add(b, c)), 1.0 / 3.0);
@@ -376,8 +436,11 @@ Extent LeafWinding(const double* pos, const uint32_t* tri, uint32_t count,
     for (int j = 0; j < 9; ++j) moment[j] += normal[i][j / 3] * r[j % 3];
   }
   for (int j = 0; j < 9; ++j) w.moment[j] = static_cast<float>(moment[j]);
-  for (uint32_t i = 0; i < 3 * count; ++i) {
-    e.radius = std::max(e.radius, Norm(Sub(VertexAt(pos, tri[i]), cf)));
+  for (uint32_t i = 0; i < count; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 v = VertexAt(pos, tri[kTriStride * i + k]);
+      e.radius = std::max(e.radius, Norm(Sub(v, cf)));
+    }
   }
   return e;
 }
@@ -447,23 +510,22 @@ inline double FarSolidAngle(const BvhWinding& w, const Vec3& d, double d2) {
 }
 
 /** Far-field data of every node, bottom-up (children have larger indices). */
-std::vector<BvhWinding> BuildWinding(const std::vector<BvhNode>& nodes,
-                                     const std::vector<double>& pos,
-                                     const std::vector<uint32_t>& tri) {
-  std::vector<BvhWinding> winding(nodes.size());
-  std::vector<Extent> extent(nodes.size());
+template <class NodeVec, class WindingVec>
+void BuildWinding(const NodeVec& nodes, const double* pos, const uint32_t* tri,
+                  WindingVec& winding) {
+  winding.assign(nodes.size(), BvhWinding());
+  BigVector<Extent> extent(nodes.size());
   for (std::size_t i = nodes.size(); i-- > 0;) {
     if (i == 1) continue;  // the unused slot
     const BvhNode& n = nodes[i];
     extent[i] =
         n.count
-            ? LeafWinding(pos.data(), &tri[3 * n.first], n.count, n, winding[i])
+            ? LeafWinding(pos, &tri[kTriStride * n.first], n.count, n, winding[i])
             : MergeWinding(winding[n.first], winding[n.first + 1],
                            extent[n.first], extent[n.first + 1], n, winding[i]);
     const double far = kWindingBeta * extent[i].radius;
     winding[i].far2 = RoundUp(far * far);
   }
-  return winding;
 }
 
 /** Squared distance from p to a node box (0 inside). */
@@ -514,6 +576,21 @@ Vec3 InverseDirection(const Vec3& dir) {
   return {1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]};
 }
 
+/** Starts loading what a visit of `node` reads first (its children's pair, or
+ * its leaf records), so that misses overlap. No effect on results. */
+inline void PrefetchBelow(const BvhNode& node, const BvhNode* nodes,
+                          const uint32_t* tri) {
+#if defined(__GNUC__) || defined(__clang__)
+  if (node.count) {
+    __builtin_prefetch(tri + kTriStride * node.first);
+  } else {
+    __builtin_prefetch(nodes + node.first);
+  }
+#else
+  (void)node, (void)nodes, (void)tri;
+#endif
+}
+
 /** Traversal stack entry with the key (distance or ray t) it was pushed with.
  */
 struct Entry {
@@ -521,22 +598,45 @@ struct Entry {
   double key;
 };
 
+/** Leaf-order triangle records {v0, v1, v2, id} with the vertices renumbered
+ * in first-use order, and the used positions in that order: a leaf's triangles
+ * and corners sit side by side in memory (same values, fewer cache misses). */
+template <class TriVec, class PosVec>
+void LeafOrderRecords(const Surface& s, const Prims& prims, TriVec& tri,
+                      PosVec& pos) {
+  constexpr uint32_t kUnset = 0xffffffffu;
+  BigVector<uint32_t> remap(s.VertexCount(), kUnset);
+  tri.resize(kTriStride * prims.size());
+  pos.clear();
+  pos.reserve(std::min(s.positions.size(), 9 * prims.size()));
+  for (std::size_t i = 0; i < prims.size(); ++i) {
+    const uint32_t id = prims[i].id;
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = s.triangles[3 * std::size_t(id) + k];
+      if (remap[v] == kUnset) {
+        remap[v] = static_cast<uint32_t>(pos.size() / 3);
+        pos.insert(pos.end(), &s.positions[3 * std::size_t(v)],
+                   &s.positions[3 * std::size_t(v)] + 3);
+      }
+      tri[kTriStride * i + k] = remap[v];
+    }
+    tri[kTriStride * i + 3] = id;
+  }
+}
+
 }  // namespace
 
 Bvh::Bvh(const Surface& surface) : triangle_count_(surface.TriangleCount()) {
   Prims prims = GatherTriangles(surface, bounds_);
-  nodes_ = BuildTree(prims);
-  order_.resize(prims.size());
-  tri_.resize(3 * prims.size());
-  for (std::size_t i = 0; i < prims.size(); ++i) {
-    order_[i] = prims[i].id;
-    std::copy_n(&surface.triangles[3 * std::size_t(prims[i].id)], 3,
-                &tri_[3 * i]);
-  }
+  BuildTree(prims, nodes_);
+  LeafOrderRecords(surface, prims, tri_, positions_);
   prims = Prims();
-  positions_ = surface.positions;
-  winding_ = BuildWinding(nodes_, positions_, tri_);
+  BuildWinding(nodes_, positions_.data(), tri_.data(), winding_);
 }
+
+void* Bvh::AllocateArray(std::size_t bytes) { return AllocateBig(bytes); }
+
+void Bvh::FreeArray(void* p, std::size_t bytes) { FreeBig(p, bytes); }
 
 Box3 Bvh::Bounds() const { return bounds_; }
 
@@ -553,11 +653,11 @@ ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
     const BvhNode& node = nodes_[n];
     if (node.count) {
       for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-        const uint32_t* t = &tri_[3 * i];
+        const uint32_t* t = &tri_[kTriStride * i];
         const internal::TrianglePoint tp = internal::ClosestPointOnTriangle(
             p, VertexAt(pos, t[0]), VertexAt(pos, t[1]), VertexAt(pos, t[2]));
         const double d2 = Norm2(Sub(p, tp.point));
-        const int32_t id = static_cast<int32_t>(order_[i]);
+        const int32_t id = static_cast<int32_t>(t[3]);
         if (d2 < best_d2 ||
             (d2 == best_d2 && (best.triangle < 0 || id < best.triangle))) {
           best_d2 = d2;
@@ -572,7 +672,10 @@ ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
         std::swap(near, far);
         std::swap(dn, df);
       }
-      if (df <= best_d2) stack[sp++] = {far, df};
+      if (df <= best_d2) {
+        PrefetchBelow(nodes_[far], nodes_.data(), tri_.data());
+        stack[sp++] = {far, df};
+      }
       if (dn <= best_d2) {
         n = near;
         continue;
@@ -606,7 +709,7 @@ RayHit Bvh::FirstHit(const Vec3& origin, const Vec3& dir, double t_min,
     const BvhNode& node = nodes_[e.node];
     if (node.count) {
       for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-        const uint32_t* t = &tri_[3 * i];
+        const uint32_t* t = &tri_[kTriStride * i];
         RayHit h;
         if (!internal::RayTriangle(shear, VertexAt(positions_.data(), t[0]),
                                    VertexAt(positions_.data(), t[1]),
@@ -614,7 +717,7 @@ RayHit Bvh::FirstHit(const Vec3& origin, const Vec3& dir, double t_min,
                                    t_hi, h.t, h.bary)) {
           continue;
         }
-        h.triangle = static_cast<int32_t>(order_[i]);
+        h.triangle = static_cast<int32_t>(tri_[kTriStride * i + 3]);
         if (h.t == t_hi && best.triangle >= 0 && h.triangle > best.triangle)
           continue;
         t_hi = h.t;
@@ -665,11 +768,11 @@ std::vector<RayHit> Bvh::SegmentHits(const Vec3& a, const Vec3& b) const {
       continue;
     }
     for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-      const uint32_t* t = &tri_[3 * i];
+      const uint32_t* t = &tri_[kTriStride * i];
       RayHit h;
       if (internal::RayTriangle(shear, VertexAt(pos, t[0]), VertexAt(pos, t[1]),
                                 VertexAt(pos, t[2]), 0.0, 1.0, h.t, h.bary)) {
-        h.triangle = static_cast<int32_t>(order_[i]);
+        h.triangle = static_cast<int32_t>(tri_[kTriStride * i + 3]);
         hits.push_back(h);
       }
     }
@@ -681,7 +784,7 @@ std::vector<RayHit> Bvh::SegmentHits(const Vec3& a, const Vec3& b) const {
 }
 
 bool Bvh::TriangleHitsBox(uint32_t entry, const Box3& box) const {
-  const uint32_t* t = &tri_[3 * entry];
+  const uint32_t* t = &tri_[kTriStride * entry];
   const double* pos = positions_.data();
   return internal::TriangleOverlapsBox(VertexAt(pos, t[0]), VertexAt(pos, t[1]),
                                        VertexAt(pos, t[2]), box.min, box.max);
@@ -702,7 +805,7 @@ std::vector<uint32_t> Bvh::BoxTriangles(const Box3& box) const {
       continue;
     }
     for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-      if (TriangleHitsBox(i, box)) out.push_back(order_[i]);
+      if (TriangleHitsBox(i, box)) out.push_back(tri_[kTriStride * i + 3]);
     }
   }
   std::sort(out.begin(), out.end());
@@ -733,7 +836,7 @@ double Bvh::ExactLeafWinding(const BvhNode& node, const Vec3& p) const {
   const double* pos = positions_.data();
   double sum = 0;
   for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-    const uint32_t* t = &tri_[3 * i];
+    const uint32_t* t = &tri_[kTriStride * i];
     sum += internal::SolidAngle(p, VertexAt(pos, t[0]), VertexAt(pos, t[1]),
                                 VertexAt(pos, t[2]));
   }

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <limits>
+#include <new>
 #include <vector>
 
 #include "core/types.h"
@@ -131,11 +132,34 @@ class Bvh {
 
   std::size_t triangle_count_ = 0;
   Box3 bounds_;                    ///< exact bounds of the indexed triangles
-  std::vector<double> positions_;  ///< copy of surface.positions
-  std::vector<uint32_t> tri_;      ///< 3 vertex ids per leaf-order entry
-  std::vector<uint32_t> order_;  ///< original triangle id per leaf-order entry
-  std::vector<internal::BvhNode> nodes_;
-  std::vector<internal::BvhWinding> winding_;
+  /// Storage of large arrays: cache-line aligned and, on Linux, backed by
+  /// transparent huge pages where available (fewer TLB misses in random
+  /// queries and fewer page faults while building). Results do not depend on
+  /// it.
+  static void* AllocateArray(std::size_t bytes);
+  static void FreeArray(void* p, std::size_t bytes);
+  template <class T>
+  struct ArrayAllocator {
+    using value_type = T;
+    ArrayAllocator() = default;
+    template <class U>
+    ArrayAllocator(const ArrayAllocator<U>&) {}
+    T* allocate(std::size_t n) {
+      return static_cast<T*>(AllocateArray(n * sizeof(T)));
+    }
+    void deallocate(T* p, std::size_t n) { FreeArray(p, n * sizeof(T)); }
+    bool operator==(const ArrayAllocator&) const { return true; }
+    bool operator!=(const ArrayAllocator&) const { return false; }
+  };
+  template <class T>
+  using Array = std::vector<T, ArrayAllocator<T>>;
+
+  /// Corners of the indexed triangles, renumbered in first-use leaf order.
+  Array<double> positions_;
+  /// Per leaf-order entry: 3 vertex ids (into positions_), original triangle id.
+  Array<uint32_t> tri_;
+  Array<internal::BvhNode> nodes_;
+  Array<internal::BvhWinding> winding_;
 };
 
 }  // namespace hex::geometry
