@@ -2,8 +2,8 @@
 // same results: on every public model the same report (node and hex counts exactly,
 // quality figures to 1e-9; only stage timings may differ) and byte-identical mesh files;
 // on every bad file the same exit code and the same messages.
-// HEXMESH_PARITY_ARGS overrides the mesh options (default "--max-level 1", to keep the whole
-// JS suite within a few minutes on 2 cores).
+// The models run at the default options (about 1.5 min on 2 cores); HEXMESH_PARITY_ARGS
+// adds options (e.g. "--max-level 1" for a quick run).
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
@@ -14,7 +14,7 @@ import {
   stlFiles, stripTimings, tempDir, withoutTimings,
 } from './helpers.mjs';
 
-const MESH_ARGS = (process.env.HEXMESH_PARITY_ARGS ?? '--max-level 1').split(/\s+/).filter(Boolean);
+const MESH_ARGS = (process.env.HEXMESH_PARITY_ARGS ?? '').split(/\s+/).filter(Boolean);
 
 function checkBuilds() {
   requireFile(NATIVE_CLI, 'build it with tools/build native');
