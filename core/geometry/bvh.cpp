@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <new>
 #include <utility>
 
 #include "core/geometry/bvh_internal.h"
@@ -518,11 +519,11 @@ void BuildWinding(const NodeVec& nodes, const double* pos, const uint32_t* tri,
   for (std::size_t i = nodes.size(); i-- > 0;) {
     if (i == 1) continue;  // the unused slot
     const BvhNode& n = nodes[i];
-    extent[i] =
-        n.count
-            ? LeafWinding(pos, &tri[kTriStride * n.first], n.count, n, winding[i])
-            : MergeWinding(winding[n.first], winding[n.first + 1],
-                           extent[n.first], extent[n.first + 1], n, winding[i]);
+    extent[i] = n.count ? LeafWinding(pos, &tri[kTriStride * n.first], n.count,
+                                      n, winding[i])
+                        : MergeWinding(winding[n.first], winding[n.first + 1],
+                                       extent[n.first], extent[n.first + 1], n,
+                                       winding[i]);
     const double far = kWindingBeta * extent[i].radius;
     winding[i].far2 = RoundUp(far * far);
   }

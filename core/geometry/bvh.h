@@ -6,7 +6,6 @@
 #include <array>
 #include <cstdint>
 #include <limits>
-#include <new>
 #include <vector>
 
 #include "core/types.h"
@@ -131,7 +130,7 @@ class Bvh {
   bool TriangleHitsBox(uint32_t entry, const Box3& box) const;
 
   std::size_t triangle_count_ = 0;
-  Box3 bounds_;                    ///< exact bounds of the indexed triangles
+  Box3 bounds_;  ///< exact bounds of the indexed triangles
   /// Storage of large arrays: cache-line aligned and, on Linux, backed by
   /// transparent huge pages where available (fewer TLB misses in random
   /// queries and fewer page faults while building). Results do not depend on
@@ -156,7 +155,8 @@ class Bvh {
 
   /// Corners of the indexed triangles, renumbered in first-use leaf order.
   Array<double> positions_;
-  /// Per leaf-order entry: 3 vertex ids (into positions_), original triangle id.
+  /// Per leaf-order entry: 3 vertex ids (into positions_), original triangle
+  /// id.
   Array<uint32_t> tri_;
   Array<internal::BvhNode> nodes_;
   Array<internal::BvhWinding> winding_;
