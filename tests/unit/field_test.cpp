@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "common/surface_builder.h"
+
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -25,62 +27,14 @@
 namespace hex::field {
 namespace {
 
-using P3 = std::array<double, 3>;
+using P3 = geometry::Vec3;
+using geometry::Cross;
+using geometry::Dot;
+using geometry::Sub;
+using testing::SurfaceBuilder;
 constexpr double kPi = 3.14159265358979323846;
 
-P3 Sub(const P3& a, const P3& b) {
-  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-}
-double Dot(const P3& a, const P3& b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-P3 Cross(const P3& u, const P3& w) {
-  return {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
-          u[0] * w[1] - u[1] * w[0]};
-}
 
-// Exact weld + edge-map neighbours (the project's repair is tested elsewhere).
-class SurfaceBuilder {
- public:
-  void Add(P3 a, P3 b, P3 c, P3 outward = {0, 0, 0}) {
-    if (Dot(Cross(Sub(b, a), Sub(c, a)), outward) < 0) std::swap(b, c);
-    uint32_t ia = Vertex(a), ib = Vertex(b), ic = Vertex(c);
-    if (ia == ib || ib == ic || ia == ic) return;
-    s_.triangles.insert(s_.triangles.end(), {ia, ib, ic});
-  }
-  Surface Build() {
-    std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
-    std::size_t nt = s_.triangles.size() / 3;
-    for (uint32_t t = 0; t < nt; ++t)
-      for (int k = 0; k < 3; ++k) {
-        uint32_t a = s_.triangles[3 * t + k],
-                 b = s_.triangles[3 * t + (k + 1) % 3];
-        edges[{std::min(a, b), std::max(a, b)}].push_back(3 * t + k);
-      }
-    s_.neighbors.assign(3 * nt, Surface::kOpenEdge);
-    for (const auto& [key, uses] : edges) {
-      if (uses.size() == 2) {
-        s_.neighbors[uses[0]] = static_cast<int32_t>(uses[1] / 3);
-        s_.neighbors[uses[1]] = static_cast<int32_t>(uses[0] / 3);
-      } else if (uses.size() > 2) {
-        for (uint32_t u : uses) s_.neighbors[u] = Surface::kNonManifoldEdge;
-      }
-    }
-    s_.shell.assign(nt, 0);
-    s_.source.resize(nt);
-    std::iota(s_.source.begin(), s_.source.end(), 0u);
-    return s_;
-  }
-
- private:
-  uint32_t Vertex(const P3& p) {
-    auto [it, fresh] = index_.emplace(p, static_cast<uint32_t>(index_.size()));
-    if (fresh) s_.positions.insert(s_.positions.end(), p.begin(), p.end());
-    return it->second;
-  }
-  std::map<P3, uint32_t> index_;
-  Surface s_;
-};
 
 // Axis-aligned box [lo, hi] with n x n quads per face; `cavity` orients it
 // inward.
@@ -172,15 +126,7 @@ bool LoadBinaryStl(const std::string& path, Surface* out) {
   return true;
 }
 
-Box3 BoundsOf(const Surface& s) {
-  Box3 b;
-  for (std::size_t v = 0; v < s.VertexCount(); ++v)
-    for (int a = 0; a < 3; ++a) {
-      b.min[a] = std::min(b.min[a], s.positions[3 * v + a]);
-      b.max[a] = std::max(b.max[a], s.positions[3 * v + a]);
-    }
-  return b;
-}
+using testing::BoundsOf;
 
 // Grid helpers written here (the field library must not need the grid library,
 // and the test binary links only the field stage): same conventions as

@@ -4,6 +4,7 @@
 #include <random>
 
 #include "common/shapes.h"
+#include "common/surface_builder.h"
 #include "core/geometry/bvh.h"
 #include "core/grid/grid.h"
 #include "core/mesh/core_mesh.h"
@@ -13,15 +14,7 @@
 namespace hex {
 namespace {
 
-Box3 BoundsOf(const Surface& s) {
-  Box3 b;
-  for (std::size_t v = 0; v < s.VertexCount(); ++v)
-    for (int a = 0; a < 3; ++a) {
-      b.min[a] = std::min(b.min[a], s.positions[3 * v + a]);
-      b.max[a] = std::max(b.max[a], s.positions[3 * v + a]);
-    }
-  return b;
-}
+using testing::BoundsOf;
 
 /** Every boundary edge is used by exactly two boundary quads, once in each direction. */
 void ExpectClosedManifold(const std::vector<uint32_t>& quads) {
