@@ -98,33 +98,7 @@ Surface Cylinder(int n) {
   return b.Build();
 }
 
-bool LoadBinaryStl(const std::string& path, Surface* out) {
-  FILE* fp = std::fopen(path.c_str(), "rb");
-  if (!fp) return false;
-  std::vector<unsigned char> bytes;
-  unsigned char buf[65536];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, fp)) > 0)
-    bytes.insert(bytes.end(), buf, buf + n);
-  std::fclose(fp);
-  if (bytes.size() < 84) return false;
-  uint32_t count;
-  std::memcpy(&count, &bytes[80], 4);
-  if (bytes.size() != 84 + 50ull * count) return false;
-  SurfaceBuilder b;
-  for (uint32_t t = 0; t < count; ++t) {
-    P3 c[3];
-    for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) {
-        float v;
-        std::memcpy(&v, &bytes[84 + 50ull * t + 12 + 12 * k + 4 * a], 4);
-        c[k][a] = v;
-      }
-    b.Add(c[0], c[1], c[2]);
-  }
-  *out = b.Build();
-  return true;
-}
+using testing::LoadBinaryStl;
 
 using testing::BoundsOf;
 
