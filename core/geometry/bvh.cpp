@@ -791,29 +791,8 @@ bool Bvh::TriangleHitsBox(uint32_t entry, const Box3& box) const {
                                        VertexAt(pos, t[2]), box.min, box.max);
 }
 
-std::vector<uint32_t> Bvh::BoxTriangles(const Box3& box) const {
-  std::vector<uint32_t> out;
-  if (nodes_.empty() || !BoxValid(box)) return out;
-  uint32_t stack[kStackSize];
-  int sp = 0;
-  stack[sp++] = 0;
-  while (sp > 0) {
-    const BvhNode& node = nodes_[stack[--sp]];
-    if (!BoxesOverlap(node, box)) continue;
-    if (!node.count) {
-      stack[sp++] = node.first + 1;
-      stack[sp++] = node.first;
-      continue;
-    }
-    for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-      if (TriangleHitsBox(i, box)) out.push_back(tri_[kTriStride * i + 3]);
-    }
-  }
-  std::sort(out.begin(), out.end());
-  return out;
-}
-
-bool Bvh::BoxOverlapsAny(const Box3& box) const {
+template <class Stop>
+bool Bvh::VisitBoxTriangles(const Box3& box, Stop&& stop) const {
   if (nodes_.empty() || !BoxValid(box)) return false;
   uint32_t stack[kStackSize];
   int sp = 0;
@@ -827,10 +806,24 @@ bool Bvh::BoxOverlapsAny(const Box3& box) const {
       continue;
     }
     for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-      if (TriangleHitsBox(i, box)) return true;
+      if (TriangleHitsBox(i, box) && stop(i)) return true;
     }
   }
   return false;
+}
+
+std::vector<uint32_t> Bvh::BoxTriangles(const Box3& box) const {
+  std::vector<uint32_t> out;
+  VisitBoxTriangles(box, [&](uint32_t i) {
+    out.push_back(tri_[kTriStride * i + 3]);
+    return false;
+  });
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+bool Bvh::BoxOverlapsAny(const Box3& box) const {
+  return VisitBoxTriangles(box, [](uint32_t) { return true; });
 }
 
 double Bvh::ExactLeafWinding(const BvhNode& node, const Vec3& p) const {

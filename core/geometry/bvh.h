@@ -128,6 +128,10 @@ class Bvh {
   /// Winding number with the far-field radius scaled by sqrt(far_scale2).
   double Winding(const Vec3& p, double far_scale2) const;
   bool TriangleHitsBox(uint32_t entry, const Box3& box) const;
+  /// Calls stop(leaf-order index) for each triangle overlapping `box`, in traversal
+  /// order, until it returns true; returns whether it did.
+  template <class Stop>
+  bool VisitBoxTriangles(const Box3& box, Stop&& stop) const;
 
   std::size_t triangle_count_ = 0;
   Box3 bounds_;  ///< exact bounds of the indexed triangles

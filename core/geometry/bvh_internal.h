@@ -20,24 +20,19 @@
 #include <utility>
 
 #include "core/geometry/bvh.h"
+#include "core/geometry/vec3.h"
 
 namespace hex::geometry::internal {
 
-inline Vec3 Sub(const Vec3& a, const Vec3& b) {
-  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-}
+using geometry::Cross;
+using geometry::Dot;
+using geometry::Sub;
+
 inline Vec3 Add(const Vec3& a, const Vec3& b) {
   return {a[0] + b[0], a[1] + b[1], a[2] + b[2]};
 }
 inline Vec3 Scale(const Vec3& a, double s) {
   return {a[0] * s, a[1] * s, a[2] * s};
-}
-inline double Dot(const Vec3& a, const Vec3& b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-inline Vec3 Cross(const Vec3& a, const Vec3& b) {
-  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-          a[0] * b[1] - a[1] * b[0]};
 }
 inline double Norm2(const Vec3& a) { return Dot(a, a); }
 inline double Norm(const Vec3& a) { return std::sqrt(Dot(a, a)); }
