@@ -44,11 +44,12 @@ int FormatDouble(double v, int digits, char* buf, std::size_t size) {
  * callers then fall back to 17 (9) digits, which is still exact. */
 double ParseBack(const char* buf) { return std::strtod(buf, nullptr); }
 
-/** Appends a double that reads back exactly: the shortest form (std::to_chars
- * where the standard library has it, e.g. libstdc++ 12), else the fewest of
- * 15/16/17 %g digits (Emscripten's libc++ 13 has no floating-point to_chars).
- */
-void AppendDouble(std::string* out, double v) {
+/** Appends a T (double or float) in the shortest form that reads back exactly as a T:
+ * std::to_chars where the standard library has it (libstdc++ 12), else the fewest of
+ * min_digits..max_digits %g digits (Emscripten's libc++ 13 has no floating-point
+ * to_chars). */
+template <class T>
+void AppendShortest(std::string* out, T v, int min_digits, int max_digits) {
   char buf[40];
 #if defined(__cpp_lib_to_chars) && __cpp_lib_to_chars >= 201611L
   if (std::isfinite(v)) {
@@ -58,31 +59,15 @@ void AppendDouble(std::string* out, double v) {
   }
 #endif
   int n = 0;
-  for (int digits = 15; digits <= 17; ++digits) {
+  for (int digits = min_digits; digits <= max_digits; ++digits) {
     n = FormatDouble(v, digits, buf, sizeof buf);
-    if (digits == 17 || ParseBack(buf) == v) break;
+    if (digits == max_digits || static_cast<T>(ParseBack(buf)) == v) break;
   }
   out->append(buf, static_cast<std::size_t>(n));
 }
 
-/** Appends a float that reads back exactly as a float (shortest form, as
- * AppendDouble). */
-void AppendFloat(std::string* out, float v) {
-  char buf[40];
-#if defined(__cpp_lib_to_chars) && __cpp_lib_to_chars >= 201611L
-  if (std::isfinite(v)) {
-    const std::to_chars_result r = std::to_chars(buf, buf + sizeof buf, v);
-    out->append(buf, r.ptr);
-    return;
-  }
-#endif
-  int n = 0;
-  for (int digits = 6; digits <= 9; ++digits) {
-    n = FormatDouble(v, digits, buf, sizeof buf);
-    if (digits == 9 || static_cast<float>(ParseBack(buf)) == v) break;
-  }
-  out->append(buf, static_cast<std::size_t>(n));
-}
+void AppendDouble(std::string* out, double v) { AppendShortest(out, v, 15, 17); }
+void AppendFloat(std::string* out, float v) { AppendShortest(out, v, 6, 9); }
 
 /** True when a per-hex array is present (one entry per hex; empty means
  * absent). */
