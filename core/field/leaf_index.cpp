@@ -140,13 +140,7 @@ int64_t LeafIndex::FindContaining(const Vec3& p) const {
 }
 
 Box3 LeafIndex::CellBox(const grid::GridCell& c) const {
-  double h = CellSize(c.level);
-  Box3 b;
-  for (int a = 0; a < 3; ++a) {
-    b.min[a] = origin_[a] + c.ijk[a] * h;
-    b.max[a] = origin_[a] + (c.ijk[a] + 1) * h;
-  }
-  return b;
+  return grid::CellBoxAt(origin_, coarse_size_, c);
 }
 
 Vec3 LeafIndex::Centre(const grid::GridCell& c) const {

@@ -5,20 +5,6 @@
 
 namespace hex::grid {
 
-double Grid::CellSize(int level) const {
-  return coarse_size / std::pow(3.0, level);
-}
-
-Box3 Grid::CellBox(const GridCell& c) const {
-  double h = CellSize(c.level);
-  Box3 b;
-  for (int a = 0; a < 3; ++a) {
-    b.min[a] = origin[a] + c.ijk[a] * h;
-    b.max[a] = origin[a] + (c.ijk[a] + 1) * h;
-  }
-  return b;
-}
-
 namespace {
 
 /** Level-0 cells along axis a (at least 1), in double. */

@@ -18,14 +18,33 @@ struct GridCell {
   uint8_t level = 0;
 };
 
+/// Edge of a level-`level` cell: coarse_size / 3^level (exact integer power).
+inline double CellSizeAt(double coarse_size, int level) {
+  double p = 1;
+  for (int l = 0; l < level; ++l) p *= 3;
+  return coarse_size / p;
+}
+
+/// Box of cell c of a hierarchy with level-0 cells of edge coarse_size from origin.
+inline Box3 CellBoxAt(const std::array<double, 3>& origin, double coarse_size,
+                      const GridCell& c) {
+  double h = CellSizeAt(coarse_size, c.level);
+  Box3 b;
+  for (int a = 0; a < 3; ++a) {
+    b.min[a] = origin[a] + c.ijk[a] * h;
+    b.max[a] = origin[a] + (c.ijk[a] + 1) * h;
+  }
+  return b;
+}
+
 struct Grid {
   std::array<double, 3> origin{};
   double coarse_size = 1;            ///< edge of a level-0 cell
   std::array<int32_t, 3> dims{};     ///< level-0 cells per axis
   std::vector<GridCell> cells;       ///< the leaves
 
-  double CellSize(int level) const;
-  Box3 CellBox(const GridCell& c) const;
+  double CellSize(int level) const { return CellSizeAt(coarse_size, level); }
+  Box3 CellBox(const GridCell& c) const { return CellBoxAt(origin, coarse_size, c); }
 };
 
 /// Level-0 box for a surface: the bounding box plus at least half a cell on every side (so
