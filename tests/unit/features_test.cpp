@@ -87,24 +87,7 @@ Surface Cylinder(int n, int rows) {
   return b.Build();
 }
 
-// UV sphere of radius 1 with `lon` x `lat` quads (fans at the poles).
-Surface Sphere(int lon, int lat) {
-  SurfaceBuilder b;
-  auto pt = [&](int i, int j) {
-    if (j == 0) return P3{0, 0, 1};
-    if (j == lat) return P3{0, 0, -1};
-    double th = kPi * j / lat, ph = 2 * kPi * (i % lon) / lon;
-    return P3{std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
-              std::cos(th)};
-  };
-  for (int i = 0; i < lon; ++i)
-    for (int j = 0; j < lat; ++j) {
-      P3 c = pt(i, j);  // convex: the vertex direction is outward
-      b.Add(pt(i, j), pt(i + 1, j + 1), pt(i, j + 1), c);
-      b.Add(pt(i, j), pt(i + 1, j), pt(i + 1, j + 1), c);
-    }
-  return b.Build();
-}
+using testing::UvSphere;
 
 // ---- independent reference: union-find over an edge map, dihedral counts
 // -------------
@@ -265,7 +248,7 @@ TEST(Features, CoarseCylinderRimsGetCorners) {
 }
 
 TEST(Features, SphereHasOneSurface) {
-  Surface s = Sphere(32, 16);
+  Surface s = UvSphere(32, 16);
   ExpectCounts(s, {1, 0, 0, 0});
 }
 

@@ -65,22 +65,7 @@ Surface BoxSurface(P3 lo, P3 hi, int n) {
   return b.Build();
 }
 
-Surface Sphere(int lon, int lat) {
-  SurfaceBuilder b;
-  auto pt = [&](int i, int j) {
-    if (j == 0) return P3{0, 0, 1};
-    if (j == lat) return P3{0, 0, -1};
-    double th = kPi * j / lat, ph = 2 * kPi * (i % lon) / lon;
-    return P3{std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
-              std::cos(th)};
-  };
-  for (int i = 0; i < lon; ++i)
-    for (int j = 0; j < lat; ++j) {
-      b.Add(pt(i, j), pt(i + 1, j + 1), pt(i, j + 1), pt(i, j));
-      b.Add(pt(i, j), pt(i + 1, j), pt(i + 1, j + 1), pt(i, j));
-    }
-  return b.Build();
-}
+using testing::UvSphere;
 
 Surface Cylinder(int n) {
   SurfaceBuilder b;
@@ -304,7 +289,7 @@ TEST(Field, CurvatureSourcesFollowThePaper) {
   // Sphere: no CL; every vertex has a curved edge -> one source per vertex.
   // Brute force: vertices on an edge whose two triangles' normals differ by > 5
   // deg. The poles' fan edges turn by ~1 deg only, so the poles get none.
-  Model sphere = MakeModel(Sphere(32, 16));
+  Model sphere = MakeModel(UvSphere(32, 16));
   std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
   const Surface& ss = sphere.s;
   for (uint32_t t = 0; t < ss.TriangleCount(); ++t)
@@ -339,11 +324,11 @@ TEST(Field, CurvatureSourcesFollowThePaper) {
   // eps above every dihedral: nothing.
   FieldOptions o;
   o.curvature_angle_deg = 20;
-  EXPECT_EQ(MakeModel(Sphere(32, 16), o).field.source_points.size(), 0u);
+  EXPECT_EQ(MakeModel(UvSphere(32, 16), o).field.source_points.size(), 0u);
 }
 
 TEST(Field, CurvatureMarksCellsWithTwoSources) {
-  Model m = MakeModel(Sphere(32, 16));
+  Model m = MakeModel(UvSphere(32, 16));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 0.5);
   FieldOptions o;
   o.min_layers = 1;  // curvature only

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -104,6 +105,25 @@ inline bool LoadBinaryStl(const std::string& path, Surface* out) {
   }
   *out = b.Build();
   return true;
+}
+
+/** UV sphere of radius 1 with `lon` x `lat` quads (fans at the poles), outward. */
+inline Surface UvSphere(int lon, int lat) {
+  SurfaceBuilder b;
+  auto pt = [&](int i, int j) {
+    if (j == 0) return SurfaceBuilder::P3{0, 0, 1};
+    if (j == lat) return SurfaceBuilder::P3{0, 0, -1};
+    double th = 3.14159265358979323846 * j / lat, ph = 2 * 3.14159265358979323846 * (i % lon) / lon;
+    return SurfaceBuilder::P3{std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
+              std::cos(th)};
+  };
+  for (int i = 0; i < lon; ++i)
+    for (int j = 0; j < lat; ++j) {
+      SurfaceBuilder::P3 c = pt(i, j);  // convex: the vertex direction is outward
+      b.Add(pt(i, j), pt(i + 1, j + 1), pt(i, j + 1), c);
+      b.Add(pt(i, j), pt(i + 1, j), pt(i + 1, j + 1), c);
+    }
+  return b.Build();
 }
 
 }  // namespace hex::testing
