@@ -4,7 +4,6 @@
 #include <cmath>
 #include <array>
 #include <deque>
-#include <unordered_map>
 
 #include "core/mesh/hex_topology.h"
 
@@ -334,34 +333,36 @@ CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geo
 }
 
 std::vector<uint32_t> BoundaryQuads(const HexMesh& mesh) {
-  struct Key {
-    std::array<uint32_t, 4> v;
-    bool operator==(const Key& o) const { return v == o.v; }
+  // Sorted face keys instead of a hash map: 20 bytes per face and no node allocations,
+  // which matters for multi-million-cell grids in a 4 GB WebAssembly heap.
+  struct Face {
+    std::array<uint32_t, 4> key;
+    uint32_t id;  // 6 * hex + face
+    bool operator<(const Face& o) const { return key != o.key ? key < o.key : id < o.id; }
   };
-  struct KeyHash {
-    std::size_t operator()(const Key& k) const {
-      uint64_t h = 1469598103934665603ull;
-      for (uint32_t x : k.v) h = (h ^ x) * 1099511628211ull;
-      return static_cast<std::size_t>(h);
-    }
-  };
-  std::unordered_map<Key, uint32_t, KeyHash> count;
-  count.reserve(mesh.HexCount() * 4);
   std::size_t nh = mesh.HexCount();
-  auto face_key = [&](std::size_t h, int f) {
-    Key k;
-    for (int c = 0; c < 4; ++c) k.v[c] = mesh.hexes[8 * h + kHexFaces[f][c]];
-    std::sort(k.v.begin(), k.v.end());
-    return k;
-  };
-  for (std::size_t h = 0; h < nh; ++h)
-    for (int f = 0; f < 6; ++f) ++count[face_key(h, f)];
-  std::vector<uint32_t> quads;
+  std::vector<Face> faces(6 * nh);
   for (std::size_t h = 0; h < nh; ++h)
     for (int f = 0; f < 6; ++f) {
-      if (count[face_key(h, f)] != 1) continue;
-      for (int c = 0; c < 4; ++c) quads.push_back(mesh.hexes[8 * h + kHexFaces[f][c]]);
+      Face& x = faces[6 * h + f];
+      for (int c = 0; c < 4; ++c) x.key[c] = mesh.hexes[8 * h + kHexFaces[f][c]];
+      std::sort(x.key.begin(), x.key.end());
+      x.id = static_cast<uint32_t>(6 * h + f);
     }
+  std::sort(faces.begin(), faces.end());
+  std::vector<uint8_t> boundary(6 * nh, 0);
+  for (std::size_t a = 0; a < faces.size();) {
+    std::size_t b = a + 1;
+    while (b < faces.size() && faces[b].key == faces[a].key) ++b;
+    if (b - a == 1) boundary[faces[a].id] = 1;
+    a = b;
+  }
+  std::vector<uint32_t> quads;
+  for (std::size_t id = 0; id < boundary.size(); ++id) {
+    if (!boundary[id]) continue;
+    std::size_t h = id / 6, f = id % 6;
+    for (int c = 0; c < 4; ++c) quads.push_back(mesh.hexes[8 * h + kHexFaces[f][c]]);
+  }
   return quads;
 }
 

@@ -61,6 +61,8 @@ void Invalidate(Pipeline::State& s, int from) {
   for (int i = std::max(from, 0); i < kStageCount; ++i) {
     s.done[i] = false;
     s.meshes[i] = HexMesh{};
+    s.boundary[i] = {};
+    s.boundary_done[i] = false;
     s.quality[i] = quality::QualitySummary{};
     s.warnings[i].clear();
   }
@@ -322,8 +324,13 @@ const Surface& Pipeline::InputSurface() const { return s_->surface; }
 const SurfaceStats& Pipeline::InputStats() const { return s_->stats; }
 const FeatureView& Pipeline::Features() const { return s_->feature_view; }
 const HexMesh& Pipeline::MeshOf(Stage s) const { return s_->meshes[static_cast<int>(s)]; }
-std::vector<uint32_t> Pipeline::BoundaryQuadsOf(Stage s) const {
-  return mesh::BoundaryQuads(MeshOf(s));
+const std::vector<uint32_t>& Pipeline::BoundaryQuadsOf(Stage s) const {
+  int i = static_cast<int>(s);
+  if (!s_->boundary_done[i]) {
+    s_->boundary[i] = mesh::BoundaryQuads(s_->meshes[i]);
+    s_->boundary_done[i] = true;
+  }
+  return s_->boundary[i];
 }
 const std::vector<StageTiming>& Pipeline::Timings() const { return s_->timings; }
 const std::vector<Warning>& Pipeline::Warnings() const { return s_->all_warnings; }

@@ -82,8 +82,9 @@ class Pipeline {
   const FeatureView& Features() const;
   /// The hex mesh of stage grid, core, matched or final (empty if not run).
   const HexMesh& MeshOf(Stage s) const;
-  /// Boundary quads (4 node indices each, outward) of MeshOf(s).
-  std::vector<uint32_t> BoundaryQuadsOf(Stage s) const;
+  /// Boundary quads (4 node indices each, outward) of MeshOf(s); computed once per stage
+  /// result and kept until that stage is invalidated.
+  const std::vector<uint32_t>& BoundaryQuadsOf(Stage s) const;
 
   const std::vector<StageTiming>& Timings() const;
   const std::vector<Warning>& Warnings() const;

@@ -51,6 +51,8 @@ struct Pipeline::State {
   grid::Grid grid;
   CoreInfo core_info;
   std::array<HexMesh, kStageCount> meshes;
+  std::array<std::vector<uint32_t>, kStageCount> boundary;  ///< BoundaryQuadsOf cache
+  std::array<bool, kStageCount> boundary_done{};
   std::array<quality::QualitySummary, kStageCount> quality;
   std::array<double, kStageCount> seconds{};
   std::array<std::vector<Warning>, kStageCount> warnings;  ///< per stage
