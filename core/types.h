@@ -8,6 +8,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,10 @@ enum class Status : int {
 
 /// Stable lower-case name of a status ("ok", "invalid_stl", ...), used in JSON and JS.
 const char* StatusName(Status s);
+
+/// Progress of a long step, a fraction in [0, 1]; return false to cancel (the step then
+/// ends with Status::kCancelled at its next checkpoint).
+using FractionFn = std::function<bool(double)>;
 
 /// A problem that did not stop the stage (a repair, an unused option, a budget hit).
 /// `code` is a stable machine-readable key, `message` is for people.

@@ -111,30 +111,57 @@ double InwardThickness(const Surface& s, const geometry::Bvh& bvh,
   return std::numeric_limits<double>::infinity();
 }
 
-/** Thickness samples at (every k-th) triangle centroid. */
-void ThicknessSamples(const Surface& s, const features::Features& f,
+/** Thickness samples spread by area: a triangle of area a gets the centroids
+ * of a k x k subdivision (k^2 samples, k = floor(sqrt(budget * a / total
+ * area)), at least 1), so large triangles of coarse CAD tessellations are
+ * measured across their whole extent, not only at their centroid; beyond
+ * `max_thickness_samples` triangles, every stride-th triangle gets one. */
+bool ThicknessSamples(const Surface& s, const features::Features& f,
                       const geometry::Bvh& bvh, const FieldOptions& o,
-                      double diagonal, RefinementField* field) {
+                      double diagonal, const FractionFn& progress,
+                      RefinementField* field) {
   const std::size_t nt = s.TriangleCount();
   const std::size_t limit = std::max<std::size_t>(1, o.max_thickness_samples);
-  const std::size_t stride = (nt + limit - 1) / limit;
+  const std::size_t stride = std::max<std::size_t>(1, (nt + limit - 1) / limit);
   const double t_min = 1e-9 * diagonal;
-  for (std::size_t t = 0; t < nt; t += std::max<std::size_t>(1, stride)) {
+  double total_area = 0;
+  for (std::size_t t = 0; t < nt; t += stride)
+    total_area += 0.5 * Length(AreaNormal(s, t));
+  std::size_t cast = 0;
+  for (std::size_t t = 0; t < nt; t += stride) {
+    if (progress && ++cast % 1024 == 0 &&
+        !progress(static_cast<double>(t) / nt))
+      return false;
     Vec3 an = AreaNormal(s, t);
     double area = 0.5 * Length(an);
     if (!(area > 0)) continue;
-    Vec3 c{0, 0, 0};
-    for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a)
-        c[a] += s.positions[3 * s.triangles[3 * t + k] + a] / 3;
-    double th = InwardThickness(s, bvh, t, c, Unit(an), t_min);
-    field->sample_points.insert(field->sample_points.end(), c.begin(), c.end());
-    field->sample_thickness.push_back(static_cast<float>(th));
-    field->sample_area.push_back(
-        static_cast<float>(area * std::max<std::size_t>(1, stride)));
-    field->sample_surface.push_back(t < f.surface_id.size() ? f.surface_id[t]
-                                                            : 0);
+    const int k = stride > 1 ? 1
+                             : std::max(1, static_cast<int>(std::sqrt(
+                                               limit * area / total_area)));
+    Vec3 p[3];
+    for (int v = 0; v < 3; ++v) p[v] = Point(s, s.triangles[3 * t + v]);
+    const Vec3 n = Unit(an);
+    // Sub-triangles of the k x k split: (i, j) upward ones, centroid at
+    // barycentrics ((i + 1/3) / k, (j + 1/3) / k); downward ones at +1/3.
+    for (int i = 0; i < k; ++i)
+      for (int j = 0; i + j < k; ++j)
+        for (int down = 0; down < (i + j + 1 < k ? 2 : 1); ++down) {
+          double u = (i + (down ? 2.0 : 1.0) / 3) / k;
+          double w = (j + (down ? 2.0 : 1.0) / 3) / k;
+          Vec3 c;
+          for (int a = 0; a < 3; ++a)
+            c[a] = p[0][a] + u * (p[1][a] - p[0][a]) + w * (p[2][a] - p[0][a]);
+          double th = InwardThickness(s, bvh, t, c, n, t_min);
+          field->sample_points.insert(field->sample_points.end(), c.begin(),
+                                      c.end());
+          field->sample_thickness.push_back(static_cast<float>(th));
+          field->sample_area.push_back(
+              static_cast<float>(area * stride / (double(k) * k)));
+          field->sample_surface.push_back(
+              t < f.surface_id.size() ? f.surface_id[t] : 0);
+        }
   }
+  return true;
 }
 
 /** Minimum and area-weighted quantile q of the finite thickness samples. */
@@ -197,7 +224,8 @@ void CheckSizingIds(const SizingSpec& sz, const features::Features& f,
 
 FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
                                  const geometry::Bvh& bvh,
-                                 const FieldOptions& o) {
+                                 const FieldOptions& o,
+                                 const FractionFn& progress) {
   FieldResult r;
   if (!CheckOptions(o, &r.message)) {
     r.status = Status::kInvalidOption;
@@ -224,7 +252,11 @@ FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
     return r;
   }
   field.source_points = CurvatureSources(s, f, o.curvature_angle_deg);
-  ThicknessSamples(s, f, bvh, o, diagonal, &field);
+  if (!ThicknessSamples(s, f, bvh, o, diagonal, progress, &field)) {
+    r.status = Status::kCancelled;
+    r.message = "cancelled while measuring the wall thickness";
+    return r;
+  }
   ThicknessSummary(o.thickness_quantile, &field);
   field.triangle_surface = f.surface_id;
   for (uint32_t v : f.edges)

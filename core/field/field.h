@@ -12,11 +12,15 @@
 //
 // Thickness: "at least three element layers across every part of the solid":
 // every straddling cell (closed box overlaps the surface) must touch (share at
-// least a corner with) an interior cell (no surface overlap, centre inside).
-// min_layers = 3 is exactly that rule; min_layers <= 2 switches it off;
-// min_layers = k > 3 asks, for one of the 26 directions d, that the cells
-// containing centre + j * d * h (j = 1 .. k - 2, h = the cell's edge) are all
-// interior. The local wall thickness (ray along -normal from every triangle
+// least a corner with) an interior cell (no surface overlap, centre inside) of
+// its own size. On a uniform grid those are its 26 neighbours; on a mixed grid
+// such a cell may lie inside a coarser leaf or be refined further, and is
+// tested as a box all the same: the rule counts layers of the local cell size
+// (judging by the coarser leaf instead would make refining the thin cell never
+// help, since the coarse neighbour keeps straddling). min_layers = 3 is exactly
+// that rule; min_layers <= 2 switches it off; min_layers = k > 3 asks, for one
+// of the 26 directions d, that the cells of its size at ijk + j * d (j = 1 ..
+// k - 2) are all interior. The local wall thickness (ray along -normal from every triangle
 // centroid, shape-diameter style) is measured too, so that ChooseUniformLevel
 // can guess the level (cell edge <= thickness / min_layers) before verifying.
 //
@@ -71,9 +75,10 @@ struct FieldOptions {
   /// neighbour. Off by default: sharp wedges and blade edges are thinner than
   /// any affordable uniform cell.
   bool strict_thickness = false;
-  /// Thickness rays: at most this many triangle centroids (every k-th triangle
-  /// beyond it).
-  std::size_t max_thickness_samples = 200000;
+  /// Thickness rays: about this many, spread over the surface by area (a
+  /// triangle gets k^2 of them, k >= 1); with more triangles than this, one at
+  /// every stride-th triangle's centroid.
+  std::size_t max_thickness_samples = 50000;
   /// ChooseUniformLevel's guess uses this area-weighted quantile of the
   /// thickness.
   double thickness_quantile = 0.01;
@@ -141,28 +146,44 @@ struct FieldResult {
 /// o.sizing_json). kInvalidOption for bad sizing JSON or out-of-range options
 /// (curvature angle not in [0, 180), min_layers < 1, max_level not in [0, 12],
 /// alpha not in [0, 1], max_cells < 1). `bvh` must be built from `s`; `f` from
-/// `s`.
+/// `s`. `progress` is called every 1024 thickness rays (fraction of the rays
+/// cast); when it returns false the result is kCancelled.
 FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
                                  const geometry::Bvh& bvh,
-                                 const FieldOptions& o);
+                                 const FieldOptions& o,
+                                 const FractionFn& progress = nullptr);
+
+/// Bits of MarkResult::why.
+inline constexpr uint8_t kMarkedByCurvature = 1, kMarkedByThickness = 2,
+                         kMarkedBySizing = 4;
 
 struct MarkResult {
+  Status status = Status::kOk;  ///< kCancelled when progress said stop
   std::vector<uint32_t>
       cells;         ///< indices into grid.cells of marked cells, ascending
+  /// Per entry of `cells`: which criteria marked it (kMarkedBy* bits).
+  std::vector<uint8_t> why;
   double ratio = 0;  ///< cells.size() / grid.cells.size() (0 for an empty grid)
   /// Cells marked by each criterion (a cell may count in several).
   std::size_t curvature = 0, thickness = 0, sizing = 0;
   std::size_t straddling = 0;  ///< straddling cells seen (all levels)
 };
 
-/// Cells of `grid` (any mix of levels; leaves must not overlap) that the
-/// criteria want refined. Cells at level >= o.max_level are never marked.
+/// Cells of `grid` (any mix of levels; leaves must not overlap, and need not
+/// cover the domain) that the criteria want refined. Whether a cell is marked
+/// depends on that cell alone (its box, its level, the surface and the field),
+/// not on the other leaves, so a subset of a grid's leaves can be marked on
+/// its own with the same result. Cells at level >= o.max_level are never marked.
 /// Deterministic. Cost: one box query per cell near the surface (hierarchically
-/// pruned), one winding number per cell next to a straddling one.
+/// pruned), one winding number per cell next to a straddling one. `progress`
+/// is called about every 16k cells; when it returns false the result has
+/// status kCancelled and no cells.
 MarkResult MarkCells(const RefinementField& field, const grid::Grid& grid,
-                     const geometry::Bvh& bvh, const FieldOptions& o);
+                     const geometry::Bvh& bvh, const FieldOptions& o,
+                     const FractionFn& progress = nullptr);
 
 struct LevelChoice {
+  Status status = Status::kOk;  ///< kCancelled when progress said stop
   int level = 0;
   std::vector<Warning>
       warnings;      ///< "max_cells" / "max_level" when a cap stopped it
@@ -179,10 +200,12 @@ struct LevelChoice {
 /// passes, the warning is "max_level". ratio / thickness describe `level`.
 /// Guesses L from the thickness estimate, the global size and the source point
 /// binning, then verifies on implicit uniform grids (no cell list is built),
-/// moving down or up one level at a time.
+/// moving down or up one level at a time. `progress` gets the fraction of the
+/// current level's evaluation (it restarts at 0 for each level tried).
 LevelChoice ChooseUniformLevel(const RefinementField& field,
                                const grid::Grid& coarse,
-                               const geometry::Bvh& bvh, const FieldOptions& o);
+                               const geometry::Bvh& bvh, const FieldOptions& o,
+                               const FractionFn& progress = nullptr);
 
 /// Target level of every cell of `grid` from the field alone (no surface
 /// queries): the finest of the thickness level (edge <= local min thickness /

@@ -1,6 +1,8 @@
-// Internal to core/field: lookup of the leaves of a grid::Grid by (level, ijk),
-// shared by the marking, the level choice and the VTK dump. Not a public
-// interface of the stage.
+// Internal to core/field and core/grid: lookup of the leaves of a grid::Grid by
+// (level, ijk), shared by the marking, the level choice, the VTK dump and the
+// grid stage's adaptive refinement. Not a public interface of either stage.
+// Mixed-level grids are hashed with 20 bits per axis: every level must have
+// fewer than 2^20 - 1 cells along each axis (grid::RefineToField caps the level).
 #pragma once
 
 #include <array>

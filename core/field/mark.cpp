@@ -5,6 +5,8 @@
 #include <limits>
 #include <string>
 #include <tuple>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "core/field/field.h"
 #include "core/field/leaf_index.h"
@@ -15,7 +17,8 @@ namespace {
 using internal::LeafIndex;
 using internal::Vec3;
 
-constexpr uint8_t kCurvature = 1, kThickness = 2, kSizing = 4;
+constexpr uint8_t kCurvature = kMarkedByCurvature,
+                  kThickness = kMarkedByThickness, kSizing = kMarkedBySizing;
 
 bool Overlap(const Box3& a, const Box3& b) {
   for (int c = 0; c < 3; ++c)
@@ -52,7 +55,46 @@ struct Pass {
   std::vector<int8_t> inside;  ///< -1 unknown, else Inside(centre)
   std::vector<uint8_t> mark;   ///< kCurvature | kThickness | kSizing
   std::size_t straddling = 0;
+  const FractionFn* progress = nullptr;
+  bool cancelled = false;
+  /// InteriorAt of cells that are not leaves, by packed (level, ijk).
+  std::unordered_map<uint64_t, bool> virtual_interior;
+  /// Packed (level, ijk) of every proper ancestor of a leaf, when the leaves
+  /// are not one complete uniform grid (prunes FindStraddling's descent).
+  std::unordered_set<uint64_t> ancestors;
+  bool prune = false;
 };
+
+uint64_t PackCell(int level, int64_t i, int64_t j, int64_t k) {
+  return static_cast<uint64_t>(level) << 60 | static_cast<uint64_t>(i + 1) << 40 |
+         static_cast<uint64_t>(j + 1) << 20 | static_cast<uint64_t>(k + 1);
+}
+
+/** Fills p->ancestors unless the leaves form one complete uniform grid. */
+void CollectAncestors(Pass* p) {
+  const LeafIndex& x = p->index;
+  const int l = x.MaxLevel();
+  if (x.MinLevel() == l &&
+      static_cast<int64_t>(x.Count()) == x.Extent(l, 0) * x.Extent(l, 1) * x.Extent(l, 2))
+    return;
+  p->prune = true;
+  for (std::size_t n = 0; n < x.Count(); ++n) {
+    grid::GridCell c = x.Cell(n);
+    int64_t i = c.ijk[0], j = c.ijk[1], k = c.ijk[2];
+    for (int m = c.level - 1; m >= 0; --m) {
+      i /= 3, j /= 3, k /= 3;
+      if (!p->ancestors.insert(PackCell(m, i, j, k)).second) break;
+    }
+  }
+}
+
+/** Progress checkpoint: false (and cancelled set) when the caller said stop. */
+bool Checkpoint(Pass* p, double fraction) {
+  if (!p->cancelled && p->progress && *p->progress &&
+      !(*p->progress)(fraction))
+    p->cancelled = true;
+  return !p->cancelled;
+}
 
 /** Straddle flags by descent from the level-0 cells, pruned where a region
  * misses. */
@@ -62,14 +104,17 @@ void FindStraddling(Pass* p, int level, int64_t i, int64_t j, int64_t k) {
   c.ijk = {static_cast<int32_t>(i), static_cast<int32_t>(j),
            static_cast<int32_t>(k)};
   c.level = static_cast<uint8_t>(level);
-  if (!p->bvh.BoxOverlapsAny(x.CellBox(c))) return;
+  // Cheap lookups first: regions holding no leaf need no surface query.
   int64_t leaf = x.Find(level, i, j, k);
+  if (leaf < 0 && (level >= x.MaxLevel() ||
+                   (p->prune && !p->ancestors.count(PackCell(level, i, j, k)))))
+    return;
+  if (!p->bvh.BoxOverlapsAny(x.CellBox(c))) return;
   if (leaf >= 0) {
     p->straddle[leaf] = 1;
     ++p->straddling;
     return;
   }
-  if (level >= x.MaxLevel()) return;
   for (int64_t dk = 0; dk < 3; ++dk)
     for (int64_t dj = 0; dj < 3; ++dj)
       for (int64_t di = 0; di < 3; ++di)
@@ -85,51 +130,52 @@ bool Interior(Pass* p, int64_t leaf) {
   return p->inside[leaf] == 1;
 }
 
-/** Touching leaves at `level` of the cell (cl, ijk): true when one is interior.
- */
-bool TouchingInteriorAt(Pass* p, const grid::GridCell& c, int level) {
-  const int cl = c.level;
-  std::array<int64_t, 3> lo, hi, in_lo, in_hi;
-  for (int a = 0; a < 3; ++a) {
-    int64_t i = c.ijk[a];
-    if (level <= cl) {
-      int64_t s = LeafIndex::Pow3(cl - level);
-      lo[a] = (i + s - 1) / s - 1;
-      hi[a] = (i + 1) / s;
-      in_lo[a] = 1;
-      in_hi[a] = 0;  // no cell of a coarser level lies inside the cell
-    } else {
-      int64_t s = LeafIndex::Pow3(level - cl);
-      lo[a] = i * s - 1;
-      hi[a] = (i + 1) * s;
-      in_lo[a] = i * s;
-      in_hi[a] = (i + 1) * s - 1;
-    }
+/** Interior test of the cell (level, ijk), which need not be a leaf: a leaf's
+ * result is cached per leaf, any other cell's in a hash map. Cells outside the
+ * grid are not interior. */
+bool InteriorAt(Pass* p, int level, int64_t i, int64_t j, int64_t k) {
+  const LeafIndex& x = p->index;
+  if (i < 0 || j < 0 || k < 0 || i >= x.Extent(level, 0) ||
+      j >= x.Extent(level, 1) || k >= x.Extent(level, 2))
+    return false;
+  int64_t leaf = x.Find(level, i, j, k);
+  if (leaf >= 0) return Interior(p, leaf);
+  auto [it, added] =
+      p->virtual_interior.try_emplace(PackCell(level, i, j, k), false);
+  if (added) {
+    grid::GridCell c;
+    c.ijk = {static_cast<int32_t>(i), static_cast<int32_t>(j),
+             static_cast<int32_t>(k)};
+    c.level = static_cast<uint8_t>(level);
+    it->second = !p->bvh.BoxOverlapsAny(x.CellBox(c)) && p->bvh.Inside(x.Centre(c));
   }
-  for (int64_t k = lo[2]; k <= hi[2]; ++k)
-    for (int64_t j = lo[1]; j <= hi[1]; ++j)
-      for (int64_t i = lo[0]; i <= hi[0]; ++i) {
-        bool inner = i >= in_lo[0] && i <= in_hi[0] && j >= in_lo[1] &&
-                     j <= in_hi[1] && k >= in_lo[2] && k <= in_hi[2];
-        if (!inner && Interior(p, p->index.Find(level, i, j, k))) return true;
-      }
+  return it->second;
+}
+
+/** True when a cell of c's own size sharing at least a corner with c is
+ * interior. On a mixed grid that neighbour may be part of a coarser leaf or
+ * refined further; the rule is about layers of the local cell size (the
+ * transition templates later split coarse cells next to fine ones). */
+bool TouchingInterior(Pass* p, const grid::GridCell& c) {
+  for (int n = 0; n < 27; ++n) {
+    if (n == 13) continue;
+    if (InteriorAt(p, c.level, c.ijk[0] + n % 3 - 1, c.ijk[1] + (n / 3) % 3 - 1,
+                   c.ijk[2] + n / 9 - 1))
+      return true;
+  }
   return false;
 }
 
-/** min_layers > 3: along one of the 26 directions, k - 2 interior cells in a
- * row. */
+/** min_layers > 3: along one of the 26 directions, k - 2 interior cells of
+ * c's size in a row. */
 bool InteriorChain(Pass* p, const grid::GridCell& c) {
-  const Vec3 centre = p->index.Centre(c);
-  const double h = p->index.CellSize(c.level);
   for (int d = 0; d < 27; ++d) {
     int di = d % 3 - 1, dj = (d / 3) % 3 - 1, dk = d / 9 - 1;
     if (di == 0 && dj == 0 && dk == 0) continue;
     bool ok = true;
-    for (int j = 1; ok && j <= p->o.min_layers - 2; ++j) {
-      Vec3 q = {centre[0] + j * di * h, centre[1] + j * dj * h,
-                centre[2] + j * dk * h};
-      ok = Interior(p, p->index.FindContaining(q));
-    }
+    for (int j = 1; ok && j <= p->o.min_layers - 2; ++j)
+      ok = InteriorAt(p, c.level, c.ijk[0] + j * di, c.ijk[1] + j * dj,
+                      c.ijk[2] + j * dk);
     if (ok) return true;
   }
   return false;
@@ -140,14 +186,13 @@ void MarkThickness(Pass* p) {
   if (p->o.min_layers <= 2) return;
   const LeafIndex& x = p->index;
   for (std::size_t n = 0; n < x.Count(); ++n) {
+    if (n % 16384 == 0 && !Checkpoint(p, 0.5 + 0.4 * n / x.Count())) return;
     if (!p->straddle[n]) continue;
     grid::GridCell c = x.Cell(n);
     if (c.level >= p->o.max_level) continue;
     bool ok = false;
     if (p->o.min_layers == 3) {
-      ok = TouchingInteriorAt(p, c, c.level);
-      for (int l = x.MinLevel(); !ok && l <= x.MaxLevel(); ++l)
-        if (l != c.level && x.HasLevel(l)) ok = TouchingInteriorAt(p, c, l);
+      ok = TouchingInterior(p, c);
     } else {
       ok = InteriorChain(p, c);
     }
@@ -255,25 +300,33 @@ void MarkSizing(Pass* p) {
 
 /** All criteria over one indexed grid. */
 MarkResult Mark(const RefinementField& field, const LeafIndex& index,
-                const geometry::Bvh& bvh, const FieldOptions& o) {
-  Pass p{field, index, bvh, o, {}, {}, {}, 0};
+                const geometry::Bvh& bvh, const FieldOptions& o,
+                const FractionFn& progress) {
+  Pass p{field, index, bvh, o, {}, {}, {}, 0, &progress, false, {}, {}, false};
+  CollectAncestors(&p);
   const std::size_t n = index.Count();
   p.straddle.assign(n, 0);
   p.inside.assign(n, -1);
   p.mark.assign(n, 0);
   const int l0 = 0;
-  for (int64_t k = 0; k < index.Extent(l0, 2); ++k)
+  const int64_t nk = index.Extent(l0, 2);
+  for (int64_t k = 0; k < nk && Checkpoint(&p, 0.5 * k / nk); ++k)
     for (int64_t j = 0; j < index.Extent(l0, 1); ++j)
       for (int64_t i = 0; i < index.Extent(l0, 0); ++i)
         FindStraddling(&p, l0, i, j, k);
-  MarkCurvature(&p);
-  MarkThickness(&p);
-  MarkSizing(&p);
+  if (!p.cancelled) MarkCurvature(&p);
+  if (!p.cancelled) MarkThickness(&p);
+  if (!p.cancelled) MarkSizing(&p);
   MarkResult r;
+  if (p.cancelled) {
+    r.status = Status::kCancelled;
+    return r;
+  }
   r.straddling = p.straddling;
   for (std::size_t c = 0; c < n; ++c) {
     if (!p.mark[c]) continue;
     r.cells.push_back(static_cast<uint32_t>(c));
+    r.why.push_back(p.mark[c]);
     r.curvature += (p.mark[c] & kCurvature) != 0;
     r.thickness += (p.mark[c] & kThickness) != 0;
     r.sizing += (p.mark[c] & kSizing) != 0;
@@ -285,8 +338,9 @@ MarkResult Mark(const RefinementField& field, const LeafIndex& index,
 }  // namespace
 
 MarkResult MarkCells(const RefinementField& field, const grid::Grid& grid,
-                     const geometry::Bvh& bvh, const FieldOptions& o) {
-  return Mark(field, LeafIndex::Of(grid), bvh, o);
+                     const geometry::Bvh& bvh, const FieldOptions& o,
+                     const FractionFn& progress) {
+  return Mark(field, LeafIndex::Of(grid), bvh, o, progress);
 }
 
 namespace {
@@ -351,7 +405,8 @@ Warning CapWarning(int level, const MarkResult& m, const FieldOptions& o,
 LevelChoice ChooseUniformLevel(const RefinementField& field,
                                const grid::Grid& coarse,
                                const geometry::Bvh& bvh,
-                               const FieldOptions& o) {
+                               const FieldOptions& o,
+                               const FractionFn& progress) {
   LevelChoice choice;
   const int max_level = std::max(0, o.max_level);
   auto cells_at = [&](int level) {
@@ -370,23 +425,25 @@ LevelChoice ChooseUniformLevel(const RefinementField& field,
   FieldOptions unlimited = o;
   unlimited.max_level = 1 << 20;
   auto evaluate = [&](int level) {
-    MarkResult m =
-        Mark(field, LeafIndex::Uniform(coarse, level), bvh, unlimited);
+    MarkResult m = Mark(field, LeafIndex::Uniform(coarse, level), bvh,
+                        unlimited, progress);
+    if (m.status != Status::kOk) choice.status = m.status;
     return std::make_pair(
         m.ratio < o.alpha && (!o.strict_thickness || m.thickness == 0), m);
   };
   int level = GuessLevel(field, coarse, o, cap);
   auto [pass, m] = evaluate(level);
-  while (pass && level > 0) {
+  while (pass && level > 0 && choice.status == Status::kOk) {
     auto [lower_pass, lower] = evaluate(level - 1);
     if (!lower_pass) break;
     --level;
     m = lower;
   }
-  while (!pass && level < cap) {
+  while (!pass && level < cap && choice.status == Status::kOk) {
     ++level;
     std::tie(pass, m) = evaluate(level);
   }
+  if (choice.status != Status::kOk) return choice;
   choice.level = level;
   choice.ratio = m.ratio;
   choice.thickness = m.thickness;

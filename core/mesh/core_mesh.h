@@ -13,8 +13,7 @@
 
 namespace hex::mesh {
 
-/// Progress in [0, 1]; return false to cancel.
-using FractionFn = std::function<bool(double)>;
+using hex::FractionFn;
 
 struct GridMeshResult {
   Status status = Status::kOk;

@@ -128,6 +128,12 @@ namespace {
 
 using State = Pipeline::State;
 
+/** A stage's progress callback for a step covering [from, to] of the stage. */
+FractionFn StageSpan(const ProgressFn& progress, Stage s, double from, double to) {
+  if (!progress) return nullptr;
+  return [progress, s, from, to](double f) { return progress(s, from + (to - from) * f); };
+}
+
 /** Adapts the pipeline progress callback to one stage's fraction callback. */
 mesh::FractionFn StageProgress(const ProgressFn& progress, Stage s) {
   if (!progress) return nullptr;
@@ -176,7 +182,8 @@ field::FieldOptions MakeFieldOptions(const MeshOptions& o) {
 
 Status RunGrid(State& s, const ProgressFn& progress) {
   field::FieldOptions fo = MakeFieldOptions(s.options);
-  field::FieldResult fr = field::BuildRefinementField(s.surface, s.features, *s.bvh, fo);
+  field::FieldResult fr = field::BuildRefinementField(
+      s.surface, s.features, *s.bvh, fo, StageSpan(progress, Stage::kGrid, 0, 0.3));
   if (fr.status != Status::kOk) {
     s.message = fr.message;
     return fr.status;
@@ -198,7 +205,9 @@ Status RunGrid(State& s, const ProgressFn& progress) {
     return Status::kTooManyCells;
   }
   grid::Grid coarse = grid::CoarseGrid(s.stats.bbox, h0);
-  field::LevelChoice lc = field::ChooseUniformLevel(s.field, coarse, *s.bvh, fo);
+  field::LevelChoice lc = field::ChooseUniformLevel(
+      s.field, coarse, *s.bvh, fo, StageSpan(progress, Stage::kGrid, 0.3, 0.8));
+  if (lc.status != Status::kOk) return lc.status;
   for (Warning& w : lc.warnings) s.warnings[2].push_back(std::move(w));
   if (grid::UniformCellCount(coarse, lc.level) > s.options.max_cells) {
     s.message = "the grid at level " + std::to_string(lc.level) + " would have " +

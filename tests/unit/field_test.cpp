@@ -366,9 +366,24 @@ TEST(Field, ThicknessOfAPlate) {
   ASSERT_FALSE(m.field.sample_thickness.empty());
   EXPECT_NEAR(m.field.thickness_min, 0.3, 1e-6);
   EXPECT_NEAR(m.field.thickness_estimate, 0.3, 1e-6);
-  std::size_t ten = 0;
-  for (float t : m.field.sample_thickness) ten += std::fabs(t - 10) < 1e-4;
-  EXPECT_EQ(ten, 4u * 4 * 2 * 4);  // the 4 side faces' samples measure 10
+  // Samples are spread by area over every triangle: the side faces' samples
+  // measure 10 (across the plate), the others 0.3; the weights add up to the
+  // surface area.
+  const auto& sp = m.field.sample_points;
+  std::size_t side = 0, wrong = 0;
+  double area = 0;
+  for (std::size_t k = 0; k < m.field.sample_thickness.size(); ++k) {
+    double x = sp[3 * k], y = sp[3 * k + 1];
+    bool on_side = std::fabs(x) < 1e-9 || std::fabs(x - 10) < 1e-9 ||
+                   std::fabs(y) < 1e-9 || std::fabs(y - 10) < 1e-9;
+    side += on_side;
+    wrong += std::fabs(m.field.sample_thickness[k] - (on_side ? 10 : 0.3)) > 1e-4;
+    area += m.field.sample_area[k];
+  }
+  EXPECT_EQ(wrong, 0u);
+  EXPECT_GT(side, 4u * 4 * 2 * 4);  // more than one per side triangle
+  EXPECT_NEAR(area, 2 * 100 + 4 * 10 * 0.3, 1e-3);
+  EXPECT_GT(m.field.sample_thickness.size(), FieldOptions{}.max_thickness_samples / 2);
 }
 
 TEST(Field, ThinPlateMarkedUntilThreeLayersFit) {
@@ -548,15 +563,49 @@ TEST(Field, MixedLevelThicknessMatchesBruteForce) {
                                              (b.min[1] + b.max[1]) / 2,
                                              (b.min[2] + b.max[2]) / 2});
   }
+  // Brute force: the 26 same-size neighbour boxes of each straddling cell,
+  // whatever leaves cover them.
+  auto interior_box = [&](const Box3& b) {
+    return !m.bvh.BoxOverlapsAny(b) &&
+           m.bvh.Inside({(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2,
+                         (b.min[2] + b.max[2]) / 2});
+  };
+  Box3 domain = TestCellBox(coarse, coarse.cells.front());
+  for (const auto& c : coarse.cells) {
+    Box3 b = TestCellBox(coarse, c);
+    for (int a = 0; a < 3; ++a) {
+      domain.min[a] = std::min(domain.min[a], b.min[a]);
+      domain.max[a] = std::max(domain.max[a], b.max[a]);
+    }
+  }
   std::vector<uint32_t> want;
+  std::size_t differs_from_leaf_rule = 0;
   for (uint32_t c = 0; c < g.cells.size(); ++c) {
     if (!strad[c]) continue;
+    Box3 cb = TestCellBox(g, g.cells[c]);
+    double h = cb.max[0] - cb.min[0];
     bool ok = false;
-    for (uint32_t d = 0; d < g.cells.size() && !ok; ++d)
-      ok = d != c && interior[d] &&
-           Touch(TestCellBox(g, g.cells[c]), TestCellBox(g, g.cells[d]));
+    for (int d = 0; d < 27 && !ok; ++d) {
+      if (d == 13) continue;
+      Box3 nb = cb;
+      int off[3] = {d % 3 - 1, (d / 3) % 3 - 1, d / 9 - 1};
+      bool in_domain = true;
+      for (int a = 0; a < 3; ++a) {
+        nb.min[a] += off[a] * h;
+        nb.max[a] += off[a] * h;
+        in_domain = in_domain && nb.min[a] >= domain.min[a] - 1e-9 &&
+                    nb.max[a] <= domain.max[a] + 1e-9;
+      }
+      ok = in_domain && interior_box(nb);
+    }
+    // The rule judged by touching leaves instead, to show the cases differ.
+    bool leaf_ok = false;
+    for (uint32_t d = 0; d < g.cells.size() && !leaf_ok; ++d)
+      leaf_ok = d != c && interior[d] && Touch(cb, TestCellBox(g, g.cells[d]));
+    differs_from_leaf_rule += leaf_ok != ok;
     if (!ok) want.push_back(c);
   }
+  EXPECT_GT(differs_from_leaf_rule, 0u) << "the grid should exercise both rules";
   EXPECT_EQ(r.cells, want);
   EXPECT_EQ(r.thickness, want.size());
   EXPECT_GT(want.size(), 0u);
@@ -647,10 +696,22 @@ TEST(Field, TargetLevelsAndVtk) {
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   std::vector<int> t = TargetLevels(m.field, coarse);
   ASSERT_EQ(t.size(), coarse.cells.size());
-  // 0.4 thick / 3 layers -> cells of 1/9: level 2 where samples are, 0
-  // elsewhere.
+  // 0.4 thick / 3 layers -> cells of 1/9: level 2 in the cells holding a
+  // sample of the top or bottom face; the side faces measure 3 across (level
+  // 0), and so do cells without samples.
   EXPECT_EQ(*std::max_element(t.begin(), t.end()), 2);
-  EXPECT_EQ(*std::min_element(t.begin(), t.end()), 0);
+  std::vector<int> want(coarse.cells.size(), 0);
+  for (std::size_t k = 0; k < m.field.sample_thickness.size(); ++k) {
+    const double* q = &m.field.sample_points[3 * k];
+    if (m.field.sample_thickness[k] > 0.5) continue;
+    for (std::size_t c = 0; c < coarse.cells.size(); ++c) {
+      Box3 b = TestCellBox(coarse, coarse.cells[c]);
+      bool in = true;
+      for (int a = 0; a < 3; ++a) in = in && q[a] >= b.min[a] && q[a] < b.max[a];
+      if (in) want[c] = 2;
+    }
+  }
+  EXPECT_EQ(t, want);
   std::string vtk = FieldVtk(m.field, &coarse);
   EXPECT_NE(vtk.find("DATASET POLYDATA"), std::string::npos);
   EXPECT_NE(vtk.find("target_level 1 "), std::string::npos);
@@ -670,6 +731,39 @@ TEST(Field, InvalidOptions) {
   o = {};
   o.curvature_angle_deg = -1;
   EXPECT_EQ(BuildRefinementField(s, f, bvh, o).status, Status::kInvalidOption);
+}
+
+}  // namespace
+}  // namespace hex::field
+
+namespace hex::field {
+namespace {
+
+TEST(Field, ProgressIsReportedAndCancels) {
+  Surface s = UvSphere(200, 100);  // 40k triangles: several thickness checkpoints
+  features::Features f = features::IdentifyFeatures(s, {});
+  geometry::Bvh bvh(s);
+  FieldOptions o;
+  std::vector<double> seen;
+  FieldResult full = BuildRefinementField(s, f, bvh, o, [&](double x) {
+    seen.push_back(x);
+    return true;
+  });
+  ASSERT_EQ(full.status, Status::kOk);
+  ASSERT_GE(seen.size(), 2u);
+  EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end()));
+  EXPECT_GE(seen.front(), 0.0);
+  EXPECT_LE(seen.back(), 1.0);
+  FieldResult stopped = BuildRefinementField(s, f, bvh, o, [](double) { return false; });
+  EXPECT_EQ(stopped.status, Status::kCancelled);
+  EXPECT_FALSE(stopped.message.empty());
+  grid::Grid coarse = TestCoarseGrid(BoundsOf(s), 0.5);
+  LevelChoice lc = ChooseUniformLevel(full.field, coarse, bvh, o, [](double) { return false; });
+  EXPECT_EQ(lc.status, Status::kCancelled);
+  MarkResult m = MarkCells(full.field, TestUniformGrid(coarse, 1), bvh, o,
+                           [](double) { return false; });
+  EXPECT_EQ(m.status, Status::kCancelled);
+  EXPECT_TRUE(m.cells.empty());
 }
 
 }  // namespace
