@@ -1,8 +1,8 @@
 // Benchmark of the spatial index (core/geometry/bvh): build time, closest-point
 // and winding-number throughput on generated tori. Single thread.
 //
-//   bench_bvh [major_segments minor_segments]   (default 1000 500 -> 1M
-//   triangles)
+//   bench_bvh [--quick] [major_segments minor_segments]   (default 1000 500 ->
+//   1M triangles; --quick: only the build and the near-surface closest rows)
 //
 // Prints one table row per measurement: what, count, milliseconds, queries per
 // second.
@@ -151,7 +151,8 @@ void TimeQueries(const char* what, const std::vector<Vec3>& pts, F&& f) {
   std::fprintf(stderr, "  (checksum %.6g)\n", checksum);
 }
 
-void BenchSurface(const char* name, const Surface& s, std::size_t nq) {
+void BenchSurface(const char* name, const Surface& s, std::size_t nq,
+                  bool quick) {
   std::printf("\n%s: %zu triangles, %zu vertices\n", name, s.TriangleCount(),
               s.VertexCount());
   std::printf("| %-44s | %9s | %9s | %9s | %12s |\n", "measurement", "count",
@@ -176,12 +177,23 @@ void BenchSurface(const char* name, const Surface& s, std::size_t nq) {
   TimeQueries("Closest, |offset| <= 0.1% diag, random order", close, closest);
   // Same points, spatially coherent order (as a grid sweep issues them); the
   // random-order row above is the issue-3 figure.
-  TimeQueries("Closest, |offset| <= 0.1% diag, Morton order",
-              MortonSorted(close), closest);
+  const std::vector<Vec3> close_z = MortonSorted(close);
+  TimeQueries("Closest, |offset| <= 0.1% diag, Morton order", close_z, closest);
+  // The cursor for coherent sweeps (same answers, seeded by the last one).
+  hex::geometry::ClosestQuery cursor(bvh);
+  auto seeded = [&](const Vec3& q) { return cursor.Closest(q).distance2; };
+  TimeQueries("ClosestQuery, |offset| <= 0.1% diag, Morton", close_z, seeded);
+  cursor.Reset();
+  TimeQueries("ClosestQuery, |offset| <= 0.1% diag, random", close, seeded);
+  if (quick) return;
   TimeQueries("Closest, |offset| <= 1% diag, random order", near, closest);
   TimeQueries("Closest, |offset| <= 1% diag, Morton order", near_z, closest);
+  cursor.Reset();
+  TimeQueries("ClosestQuery, |offset| <= 1% diag, Morton", near_z, seeded);
   TimeQueries("Closest, uniform in bbox, random order", box, closest);
   TimeQueries("Closest, uniform in bbox, Morton order", box_z, closest);
+  cursor.Reset();
+  TimeQueries("ClosestQuery, uniform in bbox, Morton", box_z, seeded);
   TimeQueries("WindingNumber, |offset| <= 1% diag, random", near, winding);
   TimeQueries("WindingNumber, |offset| <= 1% diag, Morton", near_z, winding);
   TimeQueries("WindingNumber, uniform in bbox, random", box, winding);
@@ -197,17 +209,20 @@ void BenchSurface(const char* name, const Surface& s, std::size_t nq) {
 
 int main(int argc, char** argv) {
   int nu = 1000, nv = 500;
+  const bool quick = argc > 1 && std::string(argv[1]) == "--quick";
+  if (quick) --argc, ++argv;
   if (argc == 3) {
     nu = std::atoi(argv[1]);
     nv = std::atoi(argv[2]);
   }
   if (nu < 3 || nv < 3) {
     std::fprintf(stderr,
-                 "usage: bench_bvh [major_segments>=3 minor_segments>=3]\n");
+                 "usage: bench_bvh [--quick] [major_segments>=3 "
+                 "minor_segments>=3]\n");
     return 2;
   }
-  BenchSurface("torus (large)", MakeTorus(nu, nv), 1000000);
+  BenchSurface("torus (large)", MakeTorus(nu, nv), 1000000, quick);
   BenchSurface("torus (20k, core-mesh inside test)", MakeTorus(100, 100),
-               1000000);
+               1000000, quick);
   return 0;
 }

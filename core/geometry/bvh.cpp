@@ -41,6 +41,9 @@ constexpr std::size_t kCacheLine = 64;
 constexpr std::size_t kHugePage = std::size_t(2) << 20;
 #endif
 constexpr int kBins = 16;
+/// Nodes of at most kSmallNode triangles are binned with kSmallBins bins.
+constexpr uint32_t kSmallNode = 16;
+constexpr int kSmallBins = 8;
 constexpr uint32_t kMaxSahDepth = 64;  ///< deeper nodes split at the median
 constexpr int kStackSize = 128;  ///< > kMaxSahDepth + log2(2^32 / kLeafSize)
 /// Far-field acceptance: a node is far when |p - c| > beta * radius.
@@ -103,52 +106,62 @@ struct BigAllocator {
     return static_cast<T*>(AllocateBig(n * sizeof(T)));
   }
   void deallocate(T* p, std::size_t n) { FreeBig(p, n * sizeof(T)); }
+  /// resize() default-initialises (no zero fill of scratch that is written
+  /// before it is read).
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    if constexpr (sizeof...(Args) == 0) {
+      ::new (static_cast<void*>(p)) U;
+    } else {
+      ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
+  }
   bool operator==(const BigAllocator&) const { return true; }
   bool operator!=(const BigAllocator&) const { return false; }
 };
 template <class T>
 using BigVector = std::vector<T, BigAllocator<T>>;
 
-/** Float box used during the build; node boxes are unions of these. */
-struct Aabb {
-  float lo[3] = {kFloatMax, kFloatMax, kFloatMax};
-  float hi[3] = {-kFloatMax, -kFloatMax, -kFloatMax};
-  void Grow(const float* b_lo, const float* b_hi) {
-    for (int k = 0; k < 3; ++k) {
-      lo[k] = std::min(lo[k], b_lo[k]);
-      hi[k] = std::max(hi[k], b_hi[k]);
-    }
-  }
-  double HalfArea() const {
-    const double dx = double(hi[0]) - lo[0], dy = double(hi[1]) - lo[1];
-    const double dz = double(hi[2]) - lo[2];
-    return dx * dy + dy * dz + dz * dx;
-  }
-};
+/** Four floats, one SSE/WASM-SIMD register where the target has one (GCC/Clang
+ * vector extension, lowered to scalar code elsewhere; same results either way).
+ * Build boxes keep x, y, z in lanes 0-2 and 0 in lane 3. */
+typedef float F4 __attribute__((vector_size(16)));
+
+inline F4 Min4(F4 a, F4 b) { return b < a ? b : a; }
+inline F4 Max4(F4 a, F4 b) { return a < b ? b : a; }
+
+/** Build boxes are clamped to +-kBuildClamp so that centroid sums and extents
+ * stay finite; node boxes reaching the clamp are widened to infinity. */
+constexpr float kBuildClamp = kFloatMax / 4;
+constexpr F4 kEmptyLo = {kFloatMax, kFloatMax, kFloatMax, kFloatMax};
+constexpr F4 kEmptyHi = {-kFloatMax, -kFloatMax, -kFloatMax, -kFloatMax};
+
+/** Largest float below the finite-or-+inf float f: std::nextafter without a
+ * libm call per rounded coordinate. */
+inline float StepDown(float f) {
+  if (f == 0) return -std::numeric_limits<float>::denorm_min();
+  uint32_t u;
+  std::memcpy(&u, &f, sizeof u);
+  u = f > 0 ? u - 1 : u + 1;
+  std::memcpy(&f, &u, sizeof f);
+  return f;
+}
 
 /** Largest float <= x (float boxes must contain the double triangles). */
-float RoundDown(double x) {
-  float f = static_cast<float>(x);
-  if (static_cast<double>(f) > x) f = std::nextafter(f, -kFloatInf);
-  return f;
+inline float RoundDown(double x) {
+  const float f = static_cast<float>(x);
+  return static_cast<double>(f) > x ? StepDown(f) : f;
 }
 
 /** Smallest float >= x. */
-float RoundUp(double x) {
-  float f = static_cast<float>(x);
-  if (static_cast<double>(f) < x) f = std::nextafter(f, kFloatInf);
-  return f;
+inline float RoundUp(double x) { return -RoundDown(-x); }
+
+/** Half the surface area of a float box (lanes 0-2). */
+inline double HalfArea(F4 lo, F4 hi) {
+  const double dx = double(hi[0]) - lo[0], dy = double(hi[1]) - lo[1];
+  const double dz = double(hi[2]) - lo[2];
+  return dx * dy + dy * dz + dz * dx;
 }
-
-struct Bin {
-  Aabb box;
-  uint32_t count = 0;
-};
-
-struct SahSplit {
-  int axis = -1;
-  int bin = 0;  ///< triangles with bin index < this go left
-};
 
 /** Vertex indices in range and finite corners. */
 bool TriangleValid(const Surface& s, std::size_t t) {
@@ -163,233 +176,292 @@ bool TriangleValid(const Surface& s, std::size_t t) {
   return true;
 }
 
-/** One triangle during the build, moved along with the partitions so that every
- * pass reads memory sequentially. */
-struct Prim {
-  float box[6];  ///< outward-rounded bounds: lo xyz, hi xyz
-  uint32_t id;
+/** Outward-rounded float bounds of one triangle (32 bytes, lane 3 = 0). Its
+ * centroid, doubled, is lo + hi. */
+struct BuildPrim {
+  F4 lo, hi;
 };
-using Prims = BigVector<Prim>;
+
+/** Everything the top-down build moves around, partitioned in place (no
+ * second buffer: on the machines we measured, first-touch page faults of
+ * fresh memory cost as much as the partition itself). After the build, id
+ * lists the original triangle ids in leaf order (each leaf sorted by id). */
+struct BuildData {
+  BigVector<BuildPrim> prim;
+  BigVector<uint32_t> id;
+};
+
+/** Build box of triangle t; grows the exact `bounds`. */
+BuildPrim TriangleBox(const Surface& s, std::size_t t, Box3& bounds) {
+  Box3 b;
+  for (int k = 0; k < 3; ++k) {
+    const double* p = &s.positions[3 * std::size_t(s.triangles[3 * t + k])];
+    for (int a = 0; a < 3; ++a) {
+      b.min[a] = std::min(b.min[a], p[a]);
+      b.max[a] = std::max(b.max[a], p[a]);
+    }
+  }
+  BuildPrim prim;
+  prim.lo = prim.hi = F4{0, 0, 0, 0};
+  for (int a = 0; a < 3; ++a) {
+    prim.lo[a] = std::clamp(RoundDown(b.min[a]), -kBuildClamp, kBuildClamp);
+    prim.hi[a] = std::clamp(RoundUp(b.max[a]), -kBuildClamp, kBuildClamp);
+    bounds.min[a] = std::min(bounds.min[a], b.min[a]);
+    bounds.max[a] = std::max(bounds.max[a], b.max[a]);
+  }
+  return prim;
+}
 
 /** Build records of the usable triangles; grows `bounds` by their exact
  * corners. */
-Prims GatherTriangles(const Surface& s, Box3& bounds) {
+void GatherTriangles(const Surface& s, BuildData& d, Box3& bounds) {
   const std::size_t nt = s.TriangleCount();
-  Prims prims;
-  prims.reserve(nt);
+  d.prim.resize(nt);
+  d.id.resize(nt);
+  std::size_t n = 0;
   for (std::size_t t = 0; t < nt; ++t) {
     if (!TriangleValid(s, t)) continue;
-    Box3 b;
-    for (int k = 0; k < 3; ++k) {
-      const double* p = &s.positions[3 * s.triangles[3 * t + k]];
-      for (int a = 0; a < 3; ++a) {
-        b.min[a] = std::min(b.min[a], p[a]);
-        b.max[a] = std::max(b.max[a], p[a]);
-      }
-    }
-    Prim prim;
-    prim.id = static_cast<uint32_t>(t);
-    for (int a = 0; a < 3; ++a) {
-      prim.box[a] = RoundDown(b.min[a]);
-      prim.box[3 + a] = RoundUp(b.max[a]);
-      bounds.min[a] = std::min(bounds.min[a], b.min[a]);
-      bounds.max[a] = std::max(bounds.max[a], b.max[a]);
-    }
-    prims.push_back(prim);
+    d.prim[n] = TriangleBox(s, t, bounds);
+    d.id[n++] = static_cast<uint32_t>(t);
   }
-  return prims;
+  d.prim.resize(n);
+  d.id.resize(n);
 }
 
-/** Centroid of a build box on axis a. */
-inline float Centroid(const float* box, int a) {
-  return 0.5f * (box[a] + box[a + 3]);
-}
-
-/** Bin of a centroid coordinate; identical formula for binning and
- * partitioning. */
-inline int BinIndex(float c, float cmin, double scale) {
-  const int k = static_cast<int>((double(c) - cmin) * scale);
-  return std::max(0, std::min(kBins - 1, k));
-}
-
-/** Scale factors mapping centroid extents onto [0, kBins); 0 for a flat axis.
- */
-void BinScales(const Aabb& cbox, double scale[3]) {
-  for (int a = 0; a < 3; ++a) {
-    const double extent = double(cbox.hi[a]) - cbox.lo[a];
-    scale[a] = extent > 0 ? kBins / extent : 0.0;
-  }
-}
-
-/** Best split plane of one axis' bins; updates best/best_cost when cheaper. */
-void SweepAxis(const Bin* bins, int axis, SahSplit& best, double& best_cost) {
-  double right_area[kBins];
-  uint32_t right_count[kBins];
-  Aabb acc;
-  uint32_t n = 0;
-  for (int k = kBins - 1; k > 0; --k) {
-    acc.Grow(bins[k].box.lo, bins[k].box.hi);
-    n += bins[k].count;
-    right_area[k] = acc.HalfArea();
-    right_count[k] = n;
-  }
-  Aabb left;
-  uint32_t nl = 0;
-  for (int s = 1; s < kBins; ++s) {
-    left.Grow(bins[s - 1].box.lo, bins[s - 1].box.hi);
-    nl += bins[s - 1].count;
-    if (nl == 0 || right_count[s] == 0) continue;
-    const double cost = left.HalfArea() * nl + right_area[s] * right_count[s];
-    if (cost < best_cost) {
-      best_cost = cost;
-      best = {axis, s};
-    }
-  }
-}
-
-/** Binned SAH along the axis of widest centroid spread (Wald 2007 bins all
- * three; one axis costs a third and loses little). axis = -1 when the centroids
- * coincide. */
-SahSplit FindSahSplit(const Prims& prims, uint32_t begin, uint32_t end,
-                      const Aabb& cbox) {
-  double scale[3];
-  BinScales(cbox, scale);
-  int axis = 0;
-  for (int a = 1; a < 3; ++a) {
-    if (cbox.hi[a] - cbox.lo[a] > cbox.hi[axis] - cbox.lo[axis]) axis = a;
-  }
-  SahSplit best;
-  if (!(scale[axis] > 0)) return best;
-  Bin bins[kBins];
-  for (uint32_t i = begin; i < end; ++i) {
-    const float* b = prims[i].box;
-    Bin& bin = bins[BinIndex(Centroid(b, axis), cbox.lo[axis], scale[axis])];
-    bin.box.Grow(b, b + 3);
-    ++bin.count;
-  }
-  double best_cost = std::numeric_limits<double>::infinity();
-  SweepAxis(bins, axis, best, best_cost);
-  return best;
-}
-
-/** Bounds and centroid bounds of a range of prims. */
-struct RangeBox {
-  Aabb box, cbox;
-  void Add(const float* b) {
-    box.Grow(b, b + 3);
-    const float c[3] = {Centroid(b, 0), Centroid(b, 1), Centroid(b, 2)};
-    cbox.Grow(c, c);
-  }
+/** Box and (doubled) centroid box of a range of build records. */
+struct RangeBounds {
+  F4 lo = kEmptyLo, hi = kEmptyHi, clo = kEmptyLo, chi = kEmptyHi;
 };
 
-/** In-place partition of prims[begin, end) by the split; returns the first
- * right index and the bounds of both sides (saves a separate bounds pass per
- * node). */
-uint32_t PartitionByBin(Prims& prims, uint32_t begin, uint32_t end,
-                        const Aabb& cbox, const SahSplit& split, RangeBox& left,
-                        RangeBox& right) {
-  double scale[3];
-  BinScales(cbox, scale);
-  const int a = split.axis;
-  uint32_t i = begin, j = end;
-  while (i < j) {
-    if (BinIndex(Centroid(prims[i].box, a), cbox.lo[a], scale[a]) < split.bin) {
-      left.Add(prims[i].box);
-      ++i;
-    } else {
-      std::swap(prims[i], prims[--j]);
-      right.Add(prims[j].box);
-    }
+RangeBounds BoundsOf(const BuildPrim* p, uint32_t n) {
+  RangeBounds r;
+  for (uint32_t i = 0; i < n; ++i) {
+    r.lo = Min4(r.lo, p[i].lo);
+    r.hi = Max4(r.hi, p[i].hi);
+    const F4 c = p[i].lo + p[i].hi;
+    r.clo = Min4(r.clo, c);
+    r.chi = Max4(r.chi, c);
   }
-  return i;
-}
-
-/** Bounds of prims[begin, end). */
-RangeBox BoundsOf(const Prims& prims, uint32_t begin, uint32_t end) {
-  RangeBox r;
-  for (uint32_t i = begin; i < end; ++i) r.Add(prims[i].box);
   return r;
 }
 
-/** Object-median split along the widest centroid axis, total order (coordinate,
- * id). */
-uint32_t MedianSplit(Prims& prims, uint32_t begin, uint32_t end,
-                     const Aabb& cbox) {
+/** Axis of widest centroid spread (lowest axis on ties). */
+int WidestAxis(const RangeBounds& r) {
+  const F4 e = r.chi - r.clo;
   int axis = 0;
   for (int a = 1; a < 3; ++a) {
-    if (cbox.hi[a] - cbox.lo[a] > cbox.hi[axis] - cbox.lo[axis]) axis = a;
+    if (e[a] > e[axis]) axis = a;
   }
-  const uint32_t mid = begin + (end - begin) / 2;
-  std::nth_element(prims.begin() + begin, prims.begin() + mid,
-                   prims.begin() + end, [axis](const Prim& x, const Prim& y) {
-                     const float cx = Centroid(x.box, axis),
-                                 cy = Centroid(y.box, axis);
-                     return cx < cy || (cx == cy && x.id < y.id);
+  return axis;
+}
+
+/** Uniform bins over the centroid range of one axis. The same BinOf decides
+ * binning and partitioning, so both always agree. */
+struct BinGrid {
+  int axis = 0;
+  int count = 0;  ///< number of bins; 0 when the centroids coincide
+  float cmin = 0;
+  float scale = 0;
+};
+
+inline int BinOf(const BuildPrim& p, const BinGrid& g) {
+  const float c = p.lo[g.axis] + p.hi[g.axis];
+  const int k = static_cast<int>((c - g.cmin) * g.scale);  // c >= cmin
+  return k < g.count - 1 ? k : g.count - 1;
+}
+
+/** Fewer bins for small nodes: the per-node sweep, not the per-triangle work,
+ * dominates there. */
+int BinCount(uint32_t n) { return n <= kSmallNode ? kSmallBins : kBins; }
+
+BinGrid MakeBinGrid(const RangeBounds& r, uint32_t n) {
+  BinGrid g;
+  g.axis = WidestAxis(r);
+  const float extent = r.chi[g.axis] - r.clo[g.axis];
+  const int bins = BinCount(n);
+  const float scale = float(bins) / extent;
+  if (!(extent > 0) || !(scale > 0) || !(scale < kFloatInf)) return g;
+  g.count = bins;
+  g.cmin = r.clo[g.axis];
+  g.scale = scale;
+  return g;
+}
+
+struct Bins {
+  F4 lo[kBins], hi[kBins];
+  uint32_t count[kBins];
+  void Clear(int n) {
+    for (int k = 0; k < n; ++k)
+      lo[k] = kEmptyLo, hi[k] = kEmptyHi, count[k] = 0;
+  }
+  void Add(int k, const BuildPrim& p) {
+    lo[k] = Min4(lo[k], p.lo);
+    hi[k] = Max4(hi[k], p.hi);
+    ++count[k];
+  }
+};
+
+/** Bins a range. Even and odd records go to separate bin sets (merged at the
+ * end) so that runs of records in one bin do not form one long dependency
+ * chain; min/max and counts do not depend on the order. */
+void BinRange(const BuildPrim* p, uint32_t n, const BinGrid& g, Bins& out) {
+  Bins other;
+  out.Clear(g.count);
+  other.Clear(g.count);
+  uint32_t i = 0;
+  for (; i + 1 < n; i += 2) {
+    out.Add(BinOf(p[i], g), p[i]);
+    other.Add(BinOf(p[i + 1], g), p[i + 1]);
+  }
+  if (i < n) out.Add(BinOf(p[i], g), p[i]);
+  for (int k = 0; k < g.count; ++k) {
+    out.lo[k] = Min4(out.lo[k], other.lo[k]);
+    out.hi[k] = Max4(out.hi[k], other.hi[k]);
+    out.count[k] += other.count[k];
+  }
+}
+
+/** Cheapest SAH plane between bins: records with bin < result go left; -1 when
+ * no plane leaves both sides non-empty. */
+int SweepBins(const Bins& b, int count) {
+  double right_cost[kBins];
+  F4 lo = kEmptyLo, hi = kEmptyHi;
+  uint32_t n = 0;
+  for (int k = count - 1; k > 0; --k) {
+    lo = Min4(lo, b.lo[k]);
+    hi = Max4(hi, b.hi[k]);
+    n += b.count[k];
+    right_cost[k] = n ? HalfArea(lo, hi) * n : -1.0;
+  }
+  lo = kEmptyLo, hi = kEmptyHi;
+  n = 0;
+  int best = -1;
+  double best_cost = std::numeric_limits<double>::infinity();
+  for (int s = 1; s < count; ++s) {
+    lo = Min4(lo, b.lo[s - 1]);
+    hi = Max4(hi, b.hi[s - 1]);
+    n += b.count[s - 1];
+    if (n == 0 || right_cost[s] < 0) continue;
+    const double cost = HalfArea(lo, hi) * n + right_cost[s];
+    if (cost < best_cost) best_cost = cost, best = s;
+  }
+  return best;
+}
+
+/** Branch-free in-place partition (Lomuto: every record is swapped with the
+ * first right one; the left count advances when the record goes left);
+ * returns the left count. The order inside each side does not matter: every
+ * later decision depends only on the set of records in a range. */
+uint32_t PartitionInPlace(BuildPrim* p, uint32_t* id, uint32_t n,
+                          const BinGrid& g, int split_bin) {
+  uint32_t j = 0;
+  for (uint32_t i = 0; i < n; ++i) {
+    const BuildPrim x = p[i];
+    const uint32_t xid = id[i];
+    const bool left = BinOf(x, g) < split_bin;
+    p[i] = p[j];
+    id[i] = id[j];
+    p[j] = x;
+    id[j] = xid;
+    j += left;
+  }
+  return j;
+}
+
+/** Object-median split along `axis`, total order (centroid, id). */
+uint32_t MedianInPlace(BuildPrim* p, uint32_t* id, uint32_t n, int axis) {
+  std::vector<uint32_t> idx(n);
+  for (uint32_t i = 0; i < n; ++i) idx[i] = i;
+  const uint32_t mid = n / 2;
+  auto key = [&](uint32_t i) { return p[i].lo[axis] + p[i].hi[axis]; };
+  std::nth_element(idx.begin(), idx.begin() + mid, idx.end(),
+                   [&](uint32_t x, uint32_t y) {
+                     const float cx = key(x), cy = key(y);
+                     return cx < cy || (cx == cy && id[x] < id[y]);
                    });
+  const std::vector<BuildPrim> prims(p, p + n);
+  const std::vector<uint32_t> ids(id, id + n);
+  for (uint32_t j = 0; j < n; ++j) {
+    p[j] = prims[idx[j]];
+    id[j] = ids[idx[j]];
+  }
   return mid;
 }
 
-/** Split point of prims[begin, end) with both sides' bounds: binned SAH, median
- * as the fallback. */
-uint32_t SplitRange(Prims& prims, uint32_t begin, uint32_t end, uint32_t depth,
-                    const Aabb& cbox, RangeBox& left, RangeBox& right) {
-  if (depth < kMaxSahDepth) {
-    const SahSplit split = FindSahSplit(prims, begin, end, cbox);
-    if (split.axis >= 0) {
-      const uint32_t mid =
-          PartitionByBin(prims, begin, end, cbox, split, left, right);
-      if (mid > begin && mid < end) return mid;
-    }
+/** Splits n records (binned SAH, median as the fallback) in place; returns
+ * the left count, always in [1, n - 1]. */
+uint32_t SplitRange(BuildPrim* p, uint32_t* id, uint32_t n,
+                    const RangeBounds& r, uint32_t depth) {
+  const BinGrid g = MakeBinGrid(r, n);
+  if (depth < kMaxSahDepth && g.count > 0) {
+    Bins bins;
+    BinRange(p, n, g, bins);
+    const int split = SweepBins(bins, g.count);
+    if (split > 0) return PartitionInPlace(p, id, n, g, split);
   }
-  const uint32_t mid = MedianSplit(prims, begin, end, cbox);
-  left = BoundsOf(prims, begin, mid);
-  right = BoundsOf(prims, mid, end);
-  return mid;
+  return MedianInPlace(p, id, n, WidestAxis(r));
+}
+
+/** Stores a build box as a node box; sides at the clamp become infinite (a
+ * lo clamped down from beyond +kBuildClamp, or a hi clamped up, only widens
+ * the box). */
+void SetNodeBox(const RangeBounds& r, BvhNode& node) {
+  for (int k = 0; k < 3; ++k) {
+    node.lo[k] = r.lo[k] <= -kBuildClamp ? -kFloatInf : r.lo[k];
+    node.hi[k] = r.hi[k] >= kBuildClamp ? kFloatInf : r.hi[k];
+  }
+}
+
+/** Sorts a leaf's ids ascending (insertion sort; at most kLeafSize). */
+void SortLeaf(uint32_t* ids, uint32_t n) {
+  for (uint32_t i = 1; i < n; ++i) {
+    const uint32_t v = ids[i];
+    uint32_t j = i;
+    for (; j > 0 && ids[j - 1] > v; --j) ids[j] = ids[j - 1];
+    ids[j] = v;
+  }
 }
 
 struct BuildTask {
   uint32_t begin, end, depth, node;
-  RangeBox bounds;
 };
 
 /** Top-down build with an explicit stack. Node 0 is the root, node 1 unused,
- * and each split appends its two children side by side. Leaves list their
- * triangles by id. */
+ * and each split appends its two children side by side (depth-first order).
+ * Leaves d.id in leaf order. */
 template <class NodeVec>
-void BuildTree(Prims& prims, NodeVec& nodes) {
+void BuildTree(BuildData& d, NodeVec& nodes) {
   nodes.clear();
-  if (prims.empty()) return;
+  const uint32_t n = static_cast<uint32_t>(d.id.size());
+  if (n == 0) return;
   // A leaf holds >= 1 triangle, so 2 * n slots always suffice; untouched
   // capacity costs address space only (no reallocation copies).
-  nodes.reserve(2 * prims.size() + 2);
+  nodes.reserve(2 * std::size_t(n) + 2);
   nodes.emplace_back();
-  const uint32_t n = static_cast<uint32_t>(prims.size());
-  std::vector<BuildTask> stack = {{0, n, 0, 0, BoundsOf(prims, 0, n)}};
+  std::vector<BuildTask> stack = {{0, n, 0, 0}};
   while (!stack.empty()) {
-    const BuildTask task = stack.back();
+    const BuildTask t = stack.back();
     stack.pop_back();
-    std::copy(task.bounds.box.lo, task.bounds.box.lo + 3, nodes[task.node].lo);
-    std::copy(task.bounds.box.hi, task.bounds.box.hi + 3, nodes[task.node].hi);
-    if (task.end - task.begin <= kLeafSize) {
-      nodes[task.node].first = task.begin;
-      nodes[task.node].count = task.end - task.begin;
-      std::sort(prims.begin() + task.begin, prims.begin() + task.end,
-                [](const Prim& x, const Prim& y) { return x.id < y.id; });
+    const uint32_t count = t.end - t.begin;
+    BuildPrim* p = &d.prim[t.begin];
+    uint32_t* id = &d.id[t.begin];
+    const RangeBounds r = BoundsOf(p, count);
+    SetNodeBox(r, nodes[t.node]);
+    if (count <= kLeafSize) {
+      SortLeaf(id, count);
+      nodes[t.node].first = t.begin;
+      nodes[t.node].count = count;
       continue;
     }
-    if (nodes.size() == 1)
-      nodes.emplace_back();  // keeps sibling pairs at even indices
+    if (nodes.size() == 1) nodes.emplace_back();  // sibling pairs at even slots
     const uint32_t child = static_cast<uint32_t>(nodes.size());
     nodes.resize(nodes.size() + 2);
-    nodes[task.node].first = child;
-    RangeBox left, right;
-    const uint32_t mid = SplitRange(prims, task.begin, task.end, task.depth,
-                                    task.bounds.cbox, left, right);
-    stack.push_back({mid, task.end, task.depth + 1, child + 1, right});
-    stack.push_back({task.begin, mid, task.depth + 1, child, left});
+    nodes[t.node].first = child;
+    const uint32_t mid = t.begin + SplitRange(p, id, count, r, t.depth);
+    stack.push_back({mid, t.end, t.depth + 1, child + 1});
+    stack.push_back({t.begin, mid, t.depth + 1, child});
   }
 }
-
 /** Area and radius of a node's triangles, kept beside BvhWinding while building
  * it. */
 struct Extent {
@@ -437,12 +509,16 @@ Extent LeafWinding(const double* pos, const uint32_t* tri, uint32_t count,
     for (int j = 0; j < 9; ++j) moment[j] += normal[i][j / 3] * r[j % 3];
   }
   for (int j = 0; j < 9; ++j) w.moment[j] = static_cast<float>(moment[j]);
+  // sqrt is monotone and correctly rounded: one root of the largest square
+  // equals the largest root.
+  double r2 = 0;
   for (uint32_t i = 0; i < count; ++i) {
     for (int k = 0; k < 3; ++k) {
       const Vec3 v = VertexAt(pos, tri[kTriStride * i + k]);
-      e.radius = std::max(e.radius, Norm(Sub(v, cf)));
+      r2 = std::max(r2, Norm2(Sub(v, cf)));
     }
   }
+  e.radius = std::sqrt(r2);
   return e;
 }
 
@@ -603,35 +679,45 @@ struct Entry {
  * in first-use order, and the used positions in that order: a leaf's triangles
  * and corners sit side by side in memory (same values, fewer cache misses). */
 template <class TriVec, class PosVec>
-void LeafOrderRecords(const Surface& s, const Prims& prims, TriVec& tri,
-                      PosVec& pos) {
+void LeafOrderRecords(const Surface& s, const BigVector<uint32_t>& order,
+                      TriVec& tri, PosVec& pos) {
   constexpr uint32_t kUnset = 0xffffffffu;
   BigVector<uint32_t> remap(s.VertexCount(), kUnset);
-  tri.resize(kTriStride * prims.size());
-  pos.clear();
-  pos.reserve(std::min(s.positions.size(), 9 * prims.size()));
-  for (std::size_t i = 0; i < prims.size(); ++i) {
-    const uint32_t id = prims[i].id;
+  tri.resize(kTriStride * order.size());
+  pos.resize(std::min(s.positions.size(), 9 * order.size()));
+  uint32_t used = 0;
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const uint32_t id = order[i];
     for (int k = 0; k < 3; ++k) {
       const uint32_t v = s.triangles[3 * std::size_t(id) + k];
       if (remap[v] == kUnset) {
-        remap[v] = static_cast<uint32_t>(pos.size() / 3);
-        pos.insert(pos.end(), &s.positions[3 * std::size_t(v)],
-                   &s.positions[3 * std::size_t(v)] + 3);
+        remap[v] = used;
+        std::copy_n(&s.positions[3 * std::size_t(v)], 3,
+                    &pos[3 * std::size_t(used)]);
+        ++used;
       }
       tri[kTriStride * i + k] = remap[v];
     }
     tri[kTriStride * i + 3] = id;
   }
+  pos.resize(3 * std::size_t(used));
 }
 
 }  // namespace
 
 Bvh::Bvh(const Surface& surface) : triangle_count_(surface.TriangleCount()) {
-  Prims prims = GatherTriangles(surface, bounds_);
-  BuildTree(prims, nodes_);
-  LeafOrderRecords(surface, prims, tri_, positions_);
-  prims = Prims();
+  BuildData data;
+  GatherTriangles(surface, data, bounds_);
+  BuildTree(data, nodes_);
+  parent_.assign(nodes_.size(), 0);
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    if (i == 1 || nodes_[i].count) continue;
+    parent_[nodes_[i].first] = parent_[nodes_[i].first + 1] =
+        static_cast<uint32_t>(i);
+  }
+  data.prim = BigVector<BuildPrim>();
+  LeafOrderRecords(surface, data.id, tri_, positions_);
+  data.id = BigVector<uint32_t>();
   BuildWinding(nodes_, positions_.data(), tri_.data(), winding_);
 }
 
@@ -641,30 +727,33 @@ void Bvh::FreeArray(void* p, std::size_t bytes) { FreeBig(p, bytes); }
 
 Box3 Bvh::Bounds() const { return bounds_; }
 
-ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
-  ClosestHit best;
-  if (nodes_.empty() || !(BoxDistance2(nodes_[0], p) <= max_distance2))
-    return best;
+void Bvh::ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const {
+  const BvhNode& node = nodes_[leaf];
   const double* pos = positions_.data();
-  double best_d2 = max_distance2;
+  for (uint32_t i = node.first; i < node.first + node.count; ++i) {
+    const uint32_t* t = &tri_[kTriStride * i];
+    const internal::TrianglePoint tp = internal::ClosestPointOnTriangle(
+        p, VertexAt(pos, t[0]), VertexAt(pos, t[1]), VertexAt(pos, t[2]));
+    const double d2 = Norm2(Sub(p, tp.point));
+    const int32_t id = static_cast<int32_t>(t[3]);
+    if (d2 < st.best_d2 ||
+        (d2 == st.best_d2 && (st.best.triangle < 0 || id < st.best.triangle))) {
+      st.best_d2 = d2;
+      st.best = {id, tp.point, tp.bary, d2};
+      st.leaf = leaf;
+    }
+  }
+}
+
+void Bvh::ClosestInSubtree(uint32_t root, const Vec3& p,
+                           ClosestState& st) const {
   Entry stack[kStackSize];
   int sp = 0;
-  uint32_t n = 0;
+  uint32_t n = root;
   for (;;) {
     const BvhNode& node = nodes_[n];
     if (node.count) {
-      for (uint32_t i = node.first; i < node.first + node.count; ++i) {
-        const uint32_t* t = &tri_[kTriStride * i];
-        const internal::TrianglePoint tp = internal::ClosestPointOnTriangle(
-            p, VertexAt(pos, t[0]), VertexAt(pos, t[1]), VertexAt(pos, t[2]));
-        const double d2 = Norm2(Sub(p, tp.point));
-        const int32_t id = static_cast<int32_t>(t[3]);
-        if (d2 < best_d2 ||
-            (d2 == best_d2 && (best.triangle < 0 || id < best.triangle))) {
-          best_d2 = d2;
-          best = {id, tp.point, tp.bary, d2};
-        }
-      }
+      ClosestInLeaf(n, p, st);
     } else {
       uint32_t near = node.first, far = node.first + 1;
       double dn = BoxDistance2(nodes_[near], p),
@@ -673,21 +762,170 @@ ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
         std::swap(near, far);
         std::swap(dn, df);
       }
-      if (df <= best_d2) {
+      if (df <= st.best_d2) {
         PrefetchBelow(nodes_[far], nodes_.data(), tri_.data());
         stack[sp++] = {far, df};
       }
-      if (dn <= best_d2) {
+      if (dn <= st.best_d2) {
         n = near;
         continue;
       }
     }
     do {
-      if (sp == 0) return best;
+      if (sp == 0) return;
       --sp;
-    } while (stack[sp].key > best_d2);
+    } while (stack[sp].key > st.best_d2);
     n = stack[sp].node;
   }
+}
+
+ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
+  ClosestState st;
+  st.best_d2 = max_distance2;
+  if (nodes_.empty() || !(BoxDistance2(nodes_[0], p) <= max_distance2))
+    return st.best;
+  ClosestInSubtree(0, p, st);
+  return st.best;
+}
+
+namespace {
+
+/** Squared reach of a search with bound best_d2 from a point that moved
+ * `moved` since the anchor was set, padded so that rounding can only make
+ * the skip test below more cautious. */
+inline double Reach2(double best_d2, double moved) {
+  const double r = std::sqrt(best_d2) + moved;
+  return r * r * (1 + 1e-9) + 1e-300;
+}
+
+/** Anchor leaf box diagonals beyond which a point is searched from the root
+ * (a far anchor only loosens the first bound). */
+constexpr double kAnchorReach = 2.0;
+/// The anchor is this many levels above the answer's leaf: re-anchoring,
+/// which walks the whole path, is then needed only when the answer leaves
+/// that subtree (consecutive answers often alternate between nearby leaves).
+constexpr int kAnchorHeight = 4;
+
+/// Moves (in anchor diagonals) after which the path distances are measured
+/// again from the current point.
+constexpr double kRefreshReach = 1.0;
+
+/** Squared diagonal of a node box. */
+double BoxDiagonal2(const BvhNode& n) {
+  double d2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double e = double(n.hi[k]) - n.lo[k];
+    d2 += e * e;
+  }
+  return d2;
+}
+
+/** The ancestor `kAnchorHeight` levels above a leaf (or the root). */
+uint32_t AnchorOf(uint32_t leaf, const uint32_t* parent) {
+  for (int h = 0; h < kAnchorHeight && leaf != 0; ++h) leaf = parent[leaf];
+  return leaf;
+}
+
+}  // namespace
+
+void ClosestQuery::Anchor(uint32_t leaf, const Vec3& p, bool refresh) {
+  const uint32_t anchor = AnchorOf(leaf, bvh_->parent_.data());
+  if (anchor == anchor_ && !refresh) return;
+  if (refresh || anchor_ == kNoLeaf) {
+    ref_ = p;
+    levels_ = 0;
+    SetAnchor(anchor, 0);
+    const double diag2 = BoxDiagonal2(bvh_->nodes_[anchor]);
+    far2_ = kAnchorReach * kAnchorReach * diag2;
+    refresh2_ = kRefreshReach * kRefreshReach * diag2;
+    return;
+  }
+  // Keep the part of the old path above the lowest common ancestor (its
+  // distances, from ref_, stay valid). Parents precede children in nodes_, so
+  // both paths descend in index and a merge finds that ancestor.
+  const uint32_t* parent = bvh_->parent_.data();
+  int j = 0, fresh = 0;
+  bool shared = false;
+  for (uint32_t x = anchor; x != 0; x = parent[x], ++fresh) {
+    while (j < levels_ && path_[j] > x) ++j;
+    shared = j < levels_ && path_[j] == x;
+    if (shared) break;
+  }
+  if (!shared || fresh == 0) {  // nothing shared below the root, or the new
+    SetAnchor(anchor, 0);       // anchor is an old path node: re-measure
+    return;
+  }
+  std::memmove(&path_[fresh], &path_[j], (levels_ - j) * sizeof(path_[0]));
+  std::memmove(&clear2_[fresh], &clear2_[j],
+               (levels_ - j) * sizeof(clear2_[0]));
+  levels_ = fresh + (levels_ - j);
+  SetAnchor(anchor, fresh);
+}
+
+void ClosestQuery::SetAnchor(uint32_t anchor, int count) {
+  // Fills levels [0, count) (all of them when count is 0) from `anchor` up.
+  const auto& nodes = bvh_->nodes_;
+  anchor_ = anchor;
+  int k = 0;
+  for (uint32_t n = anchor; n != 0 && (count == 0 || k < count);
+       n = bvh_->parent_[n], ++k) {
+    path_[k] = n;
+    clear2_[k] = BoxDistance2(nodes[n ^ 1u], ref_);  // pairs at even slots
+  }
+  if (count == 0) levels_ = k;
+}
+
+ClosestHit ClosestQuery::FromRoot(const Vec3& p, double max_distance2) {
+  Bvh::ClosestState st;
+  st.best_d2 = max_distance2;
+  st.leaf = kNoLeaf;
+  if (BoxDistance2(bvh_->nodes_[0], p) <= max_distance2)
+    bvh_->ClosestInSubtree(0, p, st);
+  // Anchoring walks the whole path; it pays only if the next point is near,
+  // so it waits for that point (scattered queries then cost no more than
+  // Bvh::Closest). The leaf box scaled by the anchor's width in leaves on a
+  // surface, 2^(height / 2), estimates the anchor's reach.
+  anchor_ = kNoLeaf;
+  pending_ = st.leaf;
+  pending_ref_ = p;
+  if (st.leaf != kNoLeaf) {
+    const double reach = kAnchorReach * double(1 << (kAnchorHeight / 2));
+    pending_far2_ = reach * reach * BoxDiagonal2(bvh_->nodes_[st.leaf]);
+  }
+  return st.best;
+}
+
+ClosestHit ClosestQuery::Closest(const Vec3& p, double max_distance2) {
+  if (bvh_->nodes_.empty()) return ClosestHit();
+  if (anchor_ == kNoLeaf && pending_ != kNoLeaf &&
+      Norm2(Sub(p, pending_ref_)) <= pending_far2_) {
+    Anchor(pending_, pending_ref_, true);
+  }
+  pending_ = kNoLeaf;
+  const double moved2 = Norm2(Sub(p, ref_));
+  if (anchor_ == kNoLeaf || !(moved2 <= far2_))
+    return FromRoot(p, max_distance2);
+  Bvh::ClosestState st;
+  st.best_d2 = max_distance2;
+  st.leaf = kNoLeaf;
+  if (bvh_->nodes_[anchor_].count) {
+    bvh_->ClosestInLeaf(anchor_, p, st);
+  } else {
+    bvh_->ClosestInSubtree(anchor_, p, st);
+  }
+  const double moved = std::sqrt(moved2);
+  double bound = st.best_d2, reach2 = Reach2(bound, moved);
+  // The anchor subtree and the siblings on its path partition the triangles.
+  for (int k = 0; k < levels_; ++k) {
+    // Beyond the bound by the triangle inequality: skipped unseen.
+    if (clear2_[k] > reach2) continue;
+    const uint32_t s = path_[k] ^ 1u;
+    if (!(BoxDistance2(bvh_->nodes_[s], p) <= st.best_d2)) continue;
+    bvh_->ClosestInSubtree(s, p, st);
+    if (st.best_d2 != bound) bound = st.best_d2, reach2 = Reach2(bound, moved);
+  }
+  if (st.leaf != kNoLeaf) Anchor(st.leaf, p, !(moved2 <= refresh2_));
+  return st.best;
 }
 
 RayHit Bvh::FirstHit(const Vec3& origin, const Vec3& dir, double t_min,

@@ -54,6 +54,8 @@ struct RayHit {
   Vec3 bary{};  ///< weights of the triangle's vertices 0, 1, 2
 };
 
+class ClosestQuery;
+
 /// Built once from a Surface (copies what it needs, so the Surface may go
 /// away). All queries are const and thread-compatible. Binned-SAH tree, at most
 /// 4 triangles per leaf; the tree depends only on the input (same on native and
@@ -124,12 +126,24 @@ class Bvh {
   bool Inside(const Vec3& p) const;
 
  private:
+  friend class ClosestQuery;
+  /// Search state of a closest-point query.
+  struct ClosestState {
+    ClosestHit best;
+    double best_d2 = 0;  ///< current bound: best.distance2 or max_distance2
+    uint32_t leaf = 0;   ///< leaf node holding best.triangle
+  };
+  /// Tests the triangles of leaf node `leaf` against the state.
+  void ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const;
+  /// Depth-first, nearer child first search of the subtree at `root`, whose own
+  /// box the caller has tested.
+  void ClosestInSubtree(uint32_t root, const Vec3& p, ClosestState& st) const;
   double ExactLeafWinding(const internal::BvhNode& node, const Vec3& p) const;
   /// Winding number with the far-field radius scaled by sqrt(far_scale2).
   double Winding(const Vec3& p, double far_scale2) const;
   bool TriangleHitsBox(uint32_t entry, const Box3& box) const;
-  /// Calls stop(leaf-order index) for each triangle overlapping `box`, in traversal
-  /// order, until it returns true; returns whether it did.
+  /// Calls stop(leaf-order index) for each triangle overlapping `box`, in
+  /// traversal order, until it returns true; returns whether it did.
   template <class Stop>
   bool VisitBoxTriangles(const Box3& box, Stop&& stop) const;
 
@@ -163,7 +177,65 @@ class Bvh {
   /// id.
   Array<uint32_t> tri_;
   Array<internal::BvhNode> nodes_;
+  /// Parent of each node (0 for the root and the unused slot 1).
+  Array<uint32_t> parent_;
   Array<internal::BvhWinding> winding_;
+};
+
+/// Closest-point queries issued in a spatially coherent order (a grid sweep,
+/// Morton-sorted points). The cursor keeps an anchor: a small subtree (four
+/// levels above the leaf of an earlier answer), the sibling subtrees on its
+/// path to the root, and their box distances from the point that set the
+/// anchor. A query searches the anchor subtree, then walks up the path; a
+/// sibling is skipped without touching it when the triangle inequality (stored
+/// distance minus the move since then) already puts it beyond the current
+/// bound, otherwise its box is tested and its subtree searched as in
+/// Bvh::Closest. Those siblings cover every other triangle, so every result is
+/// identical to Bvh::Closest(p, max_distance2) (same triangle, point, bary and
+/// distance2; ties to the lowest id); only the speed depends on the order. A
+/// point far from the anchor is searched from the root instead. Measured
+/// (tools/bench_bvh, points within 0.1% of the diagonal, Morton order): ~15%
+/// faster than Bvh::Closest on a 20k-triangle torus, no faster on 1M
+/// triangles; slower for scattered points. Holds a pointer to the Bvh, which
+/// must outlive it; one cursor per thread (the Bvh itself stays const and
+/// shareable).
+class ClosestQuery {
+ public:
+  explicit ClosestQuery(const Bvh& bvh) : bvh_(&bvh) {}
+
+  /// Same contract as Bvh::Closest.
+  ClosestHit Closest(
+      const Vec3& p,
+      double max_distance2 = std::numeric_limits<double>::infinity());
+
+  /// Forgets the anchor (the next query descends from the root).
+  void Reset() { anchor_ = pending_ = kNoLeaf; }
+
+ private:
+  static constexpr uint32_t kNoLeaf = 0xffffffffu;
+  static constexpr int kMaxPath = 128;  ///< > the deepest leaf of any Bvh
+  /// Anchors at the subtree a few levels above `leaf`. refresh: measure every
+  /// path distance again from p; otherwise keep the anchor if unchanged, or
+  /// keep the shared upper part of the path and its distances from ref_.
+  void Anchor(uint32_t leaf, const Vec3& p, bool refresh);
+  /// Makes `anchor` the anchor; fills path levels [0, count) from it upwards
+  /// with distances from ref_ (count 0: the whole path).
+  void SetAnchor(uint32_t anchor, int count);
+  ClosestHit FromRoot(const Vec3& p, double max_distance2);
+
+  const Bvh* bvh_;
+  uint32_t anchor_ = kNoLeaf;  ///< anchor node (kNoLeaf: none yet)
+  /// Leaf of the last root search, anchored if the next point is within
+  /// pending_far2_ of pending_ref_.
+  uint32_t pending_ = kNoLeaf;
+  Vec3 pending_ref_{};
+  double pending_far2_ = 0;
+  Vec3 ref_{};       ///< the point the distances below are from
+  double far2_ = 0;  ///< beyond this squared move from ref_, start at the root
+  double refresh2_ = 0;  ///< beyond this one, re-measure the path from p
+  int levels_ = 0;
+  uint32_t path_[kMaxPath] = {};  ///< anchor upwards to a child of the root
+  double clear2_[kMaxPath] = {};  ///< BoxDistance2(sibling of path_[k], ref_)
 };
 
 }  // namespace hex::geometry

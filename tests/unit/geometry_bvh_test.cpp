@@ -692,5 +692,266 @@ TEST(Bvh, CorpusModelsMatchBruteForce) {
   EXPECT_GT(loaded, 10);
 }
 
+// ------------------------------------------- exact closest point and cursor
+
+/** Brute force with Closest's exact contract: distance within max_d2
+ * (inclusive), ties to the lowest id (the loop is in id order). */
+ClosestHit BruteClosestWithin(const Surface& s, const Vec3& p, double max_d2) {
+  ClosestHit best;
+  double bound = max_d2;
+  for (std::size_t t = 0; t < s.TriangleCount(); ++t) {
+    const auto tp = internal::ClosestPointOnTriangle(
+        p, Corner(s, t, 0), Corner(s, t, 1), Corner(s, t, 2));
+    const double d2 = Norm2(Sub(p, tp.point));
+    if (d2 < bound || (d2 == bound && best.triangle < 0)) {
+      bound = d2;
+      best = {int32_t(t), tp.point, tp.bary, d2};
+    }
+  }
+  return best;
+}
+
+/** Bit-identical hits (the cursor promises exactly Closest's answer). */
+void ExpectSameHit(const ClosestHit& got, const ClosestHit& want,
+                   const Vec3& p) {
+  SCOPED_TRACE(testing::Message()
+               << "p = " << p[0] << " " << p[1] << " " << p[2]);
+  ASSERT_EQ(got.triangle, want.triangle);
+  EXPECT_EQ(got.distance2, want.distance2);
+  if (want.triangle < 0) return;
+  EXPECT_EQ(got.point, want.point);
+  EXPECT_EQ(got.bary, want.bary);
+}
+
+/** Flat n x n grid of unit squares in z = 0, two triangles each, with every
+ * triangle listed twice (duplicates get the higher ids): every vertex, edge
+ * and duplicate is a tie. */
+Surface DuplicatedGrid(int n) {
+  Surface s;
+  for (int j = 0; j <= n; ++j) {
+    for (int i = 0; i <= n; ++i) AddVertex(s, {double(i), double(j), 0});
+  }
+  auto v = [&](int i, int j) { return uint32_t(j * (n + 1) + i); };
+  for (int copy = 0; copy < 2; ++copy) {
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        s.triangles.insert(s.triangles.end(),
+                           {v(i, j), v(i + 1, j), v(i + 1, j + 1), v(i, j),
+                            v(i + 1, j + 1), v(i, j + 1)});
+      }
+    }
+  }
+  return s;
+}
+
+/** Points where ties happen: vertices, edge midpoints, square centres and
+ * diagonals of the grid, lifted off the plane by 0, 0.5 or 3, plus points
+ * beyond its border. */
+std::vector<Vec3> GridTiePoints(int n) {
+  std::vector<Vec3> pts;
+  for (double z : {0.0, 0.5, -3.0}) {
+    for (int j = -2; j <= 2 * n + 2; ++j) {
+      for (int i = -2; i <= 2 * n + 2; ++i)
+        pts.push_back({i * 0.5, j * 0.5, z});
+    }
+  }
+  return pts;
+}
+
+TEST(BvhClosestExact, MatchesBruteForceBitForBitOnTies) {
+  const Surface s = DuplicatedGrid(6);
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  for (const Vec3& p : GridTiePoints(6)) {
+    const ClosestHit want = BruteClosestWithin(s, p, 1e300);
+    ExpectSameHit(bvh.Closest(p), want, p);
+    ExpectSameHit(cursor.Closest(p), want, p);
+    // Duplicates never win: the first copy has the lower id.
+    EXPECT_LT(want.triangle, int32_t(s.TriangleCount() / 2));
+  }
+}
+
+TEST(BvhClosestExact, MatchesBruteForceOnCubeCornersAndEdges) {
+  Surface s = Cube12();
+  s = Merge(s, Cube12());  // every triangle duplicated
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  std::vector<Vec3> pts;
+  for (double x : {-1.0, 0.0, 0.5, 1.0, 2.0}) {
+    for (double y : {-1.0, 0.0, 0.5, 1.0, 2.0}) {
+      for (double z : {-0.5, 0.0, 0.25, 0.5, 1.0, 1.5})
+        pts.push_back({x, y, z});
+    }
+  }
+  for (const Vec3& p : pts) {
+    const ClosestHit want = BruteClosestWithin(s, p, 1e300);
+    ExpectSameHit(bvh.Closest(p), want, p);
+    ExpectSameHit(cursor.Closest(p), want, p);
+  }
+}
+
+/** Random, near-surface and on-vertex points in random order, through both
+ * entry points, with and without a distance limit. */
+void CheckCursorAgainstBrute(const Surface& s, int count) {
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  Sampler smp;
+  const double diag = Diagonal(s);
+  for (int i = 0; i < count; ++i) {
+    Vec3 p;
+    switch (i % 3) {
+      case 0:
+        p = smp.InBox(bvh.Bounds(), 0.3);
+        break;
+      case 1: {
+        auto [q, n] = smp.OnTriangle(s, smp.Triangle(s));
+        p = internal::Add(q,
+                          internal::Scale(n, diag * smp.Uniform(-1e-3, 1e-3)));
+        break;
+      }
+      default:
+        p = Corner(s, smp.Triangle(s), i % 2);
+    }
+    const double max_d2 =
+        i % 4 == 0 ? std::pow(diag * smp.Uniform(0, 0.01), 2) : 1e300;
+    const ClosestHit want = BruteClosestWithin(s, p, max_d2);
+    ExpectSameHit(bvh.Closest(p, max_d2), want, p);
+    ExpectSameHit(cursor.Closest(p, max_d2), want, p);
+  }
+}
+
+TEST(BvhClosestExact, RandomPointsMatchBruteForce) {
+  CheckCursorAgainstBrute(Icosphere(3), 600);
+  CheckCursorAgainstBrute(Torus(60, 30), 600);
+  Surface two = Merge(Icosphere(2), Icosphere(2, {0.3, 0, 0}, 0.9));
+  two = Merge(two, Icosphere(2));  // an exact duplicate shell
+  CheckCursorAgainstBrute(two, 600);
+}
+
+TEST(BvhClosestExact, CursorEqualsClosestInGridSweeps) {
+  // The pipeline's pattern: grid nodes in x-fastest order, a narrow band
+  // limit (many misses) and an unlimited pass, on one cursor throughout.
+  const Surface s = Torus(120, 60);
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  const Box3 b = bvh.Bounds();
+  const int n = 40;
+  long hits = 0, misses = 0;
+  for (double band : {0.05, 1e300}) {
+    for (int k = 0; k <= n / 4; ++k) {
+      for (int j = 0; j <= n; ++j) {
+        for (int i = 0; i <= n; ++i) {
+          const Vec3 p{b.min[0] + (b.max[0] - b.min[0]) * i / n,
+                       b.min[1] + (b.max[1] - b.min[1]) * j / n,
+                       b.min[2] + (b.max[2] - b.min[2]) * 4 * k / n};
+          const double max_d2 = band * band;
+          const ClosestHit want = bvh.Closest(p, max_d2);
+          ExpectSameHit(cursor.Closest(p, max_d2), want, p);
+          (want.triangle < 0 ? misses : hits) += 1;
+        }
+      }
+    }
+  }
+  EXPECT_GT(misses, 1000);  // the band really limits
+  EXPECT_GT(hits, 20000);
+}
+
+TEST(BvhClosestExact, CursorEqualsClosestOnCoherentNearSurfacePoints) {
+  // Near-surface points ordered along the torus (as a sweep over the surface
+  // issues them): the cursor keeps re-anchoring to neighbouring subtrees and
+  // re-measuring its path; every answer must still be Closest's, bit for bit.
+  const Surface s = Torus(200, 100);
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  Sampler smp;
+  const double diag = Diagonal(s);
+  long anchored_region_changes = 0;
+  int32_t last = -1;
+  for (std::size_t t = 0; t < s.TriangleCount(); t += 2) {
+    auto [q, n] = smp.OnTriangle(s, t);
+    const Vec3 p =
+        internal::Add(q, internal::Scale(n, diag * smp.Uniform(-2e-3, 2e-3)));
+    const ClosestHit want = bvh.Closest(p);
+    ExpectSameHit(cursor.Closest(p), want, p);
+    anchored_region_changes += want.triangle / 64 != last / 64;
+    last = want.triangle;
+  }
+  EXPECT_GT(anchored_region_changes, 100);
+  // A surface listed twice: every answer is a tie between the two copies.
+  const Surface small = Torus(60, 30), twice = Merge(small, small);
+  const Bvh bvh2(twice);
+  ClosestQuery cursor2(bvh2);
+  for (std::size_t t = 0; t < small.TriangleCount(); ++t) {
+    const Vec3 p = smp.OnTriangle(small, t).first;
+    const ClosestHit want = BruteClosestWithin(twice, p, 1e300);
+    ExpectSameHit(bvh2.Closest(p), want, p);
+    ExpectSameHit(cursor2.Closest(p), want, p);
+    EXPECT_LT(want.triangle, int32_t(small.TriangleCount()));
+  }
+}
+
+TEST(BvhClosestExact, CursorSurvivesJumpsResetAndEmptyTrees) {
+  const Surface s = Torus(40, 20);
+  const Bvh bvh(s);
+  ClosestQuery cursor(bvh);
+  Sampler smp;
+  for (int i = 0; i < 400; ++i) {
+    // Alternate between two far-apart regions, sometimes after a Reset.
+    const double side = i % 2 ? 1.0 : -1.0;
+    const Vec3 p{side * smp.Uniform(0.6, 1.4), smp.Uniform(-0.2, 0.2),
+                 smp.Uniform(-0.5, 0.5)};
+    if (i % 7 == 0) cursor.Reset();
+    ExpectSameHit(cursor.Closest(p), BruteClosestWithin(s, p, 1e300), p);
+  }
+  const Bvh empty{Surface{}};
+  ClosestQuery none(empty);
+  EXPECT_EQ(none.Closest({0, 0, 0}).triangle, -1);
+  const Surface one =
+      WithoutTriangles(Cube12(), {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11});
+  const Bvh single(one);
+  ClosestQuery cur1(single);
+  for (const Vec3& p : GridTiePoints(1))
+    ExpectSameHit(cur1.Closest(p), BruteClosestWithin(one, p, 1e300), p);
+}
+
+TEST(BvhBuild, DeterministicAndIndependentOfInputCopies) {
+  // Two builds of the same input answer every query identically, and the
+  // winding number (which depends on the cluster structure) too.
+  const Surface s = Torus(90, 45);
+  const Bvh a(s), b(s);
+  Sampler smp;
+  for (int i = 0; i < 300; ++i) {
+    const Vec3 p = smp.InBox(a.Bounds(), 0.2);
+    ExpectSameHit(a.Closest(p), b.Closest(p), p);
+    EXPECT_EQ(a.WindingNumber(p), b.WindingNumber(p));
+  }
+}
+
+TEST(BvhBuild, HugeAndTinyCoordinatesStayIndexed) {
+  // Beyond the float range the build clamps its boxes; queries must still see
+  // every triangle.
+  Surface s;
+  const double big = 1e200;
+  AddVertex(s, {big, 0, 0});
+  AddVertex(s, {big, 1, 0});
+  AddVertex(s, {big, 0, 1});
+  AddVertex(s, {-1e-300, 0, 0});
+  AddVertex(s, {1e-300, 1e-300, 0});
+  AddVertex(s, {0, 0, 1e-300});
+  s.triangles = {0, 1, 2, 3, 4, 5};
+  for (int i = 0; i < 5; ++i) {  // a few more, so the tree has inner nodes
+    const uint32_t a = AddVertex(s, {double(i), 5, 0});
+    const uint32_t b = AddVertex(s, {double(i) + 1, 5, 0});
+    const uint32_t c = AddVertex(s, {double(i), 6, 0});
+    s.triangles.insert(s.triangles.end(), {a, b, c});
+  }
+  const Bvh bvh(s);
+  EXPECT_EQ(bvh.Closest({big * 1.5, 0.2, 0.2}).triangle, 0);
+  EXPECT_EQ(bvh.Closest({0, 0, 0}).triangle, 1);
+  EXPECT_EQ(bvh.FirstHit({big, 0.2, 0.2}, {-1, 0.001, 0}).triangle, -1);
+  EXPECT_EQ(bvh.BoxTriangles({{big, 0, 0}, {big, 0.5, 0.5}}),
+            std::vector<uint32_t>{0});
+}
+
 }  // namespace
 }  // namespace hex::geometry
