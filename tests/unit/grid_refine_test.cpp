@@ -184,12 +184,18 @@ Surface Box(P3 lo, P3 hi) {
   return b.Build();
 }
 
-TEST(RefineToField, ThinPlateGetsThreeLayersOnlyWhereNeeded) {
-  // A 10 x 10 x 0.1 plate: the thickness rule needs cells of ~0.033 across it.
+/** Options with the strict thickness rule as the only criterion. */
+field::FieldOptions ThicknessOnly(int max_level) {
   field::FieldOptions o;
   o.curvature_angle_deg = 179;
-  o.max_level = 6;
+  o.max_level = max_level;
   o.strict_thickness = true;
+  return o;
+}
+
+TEST(RefineToField, ThinPlateGetsThreeLayersOnlyWhereNeeded) {
+  // A 10 x 10 x 0.1 plate: the thickness rule needs cells of ~0.033 across it.
+  field::FieldOptions o = ThicknessOnly(6);
   Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   Grid coarse = CoarseGrid(BoundsOf(m.s), 2.0);
   AdaptiveGridResult r = RefineToField(coarse, m.field, m.bvh, o);
@@ -209,10 +215,7 @@ TEST(RefineToField, ThinPlateGetsThreeLayersOnlyWhereNeeded) {
 }
 
 TEST(RefineToField, BudgetStopsWithWarningWithinBudget) {
-  field::FieldOptions o;
-  o.curvature_angle_deg = 179;
-  o.max_level = 8;
-  o.strict_thickness = true;
+  field::FieldOptions o = ThicknessOnly(8);
   o.max_cells = 3000;
   Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.01}), o);
   AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
@@ -224,10 +227,7 @@ TEST(RefineToField, BudgetStopsWithWarningWithinBudget) {
 }
 
 TEST(RefineToField, MaxLevelCapIsReported) {
-  field::FieldOptions o;
-  o.curvature_angle_deg = 179;
-  o.max_level = 1;
-  o.strict_thickness = true;
+  field::FieldOptions o = ThicknessOnly(1);
   Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
   ASSERT_EQ(r.status, Status::kOk);
@@ -238,9 +238,8 @@ TEST(RefineToField, MaxLevelCapIsReported) {
 }
 
 TEST(RefineToField, CancelStopsTheLoop) {
-  field::FieldOptions o;
-  o.curvature_angle_deg = 179;
-  o.max_level = 6;
+  field::FieldOptions o = ThicknessOnly(6);
+  o.strict_thickness = false;
   Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   int calls = 0;
   AdaptiveGridResult r =
