@@ -129,9 +129,6 @@ bool ThicknessSamples(const Surface& s, const features::Features& f,
     total_area += 0.5 * Length(AreaNormal(s, t));
   std::size_t cast = 0;
   for (std::size_t t = 0; t < nt; t += stride) {
-    if (progress && ++cast % 1024 == 0 &&
-        !progress(static_cast<double>(t) / nt))
-      return false;
     Vec3 an = AreaNormal(s, t);
     double area = 0.5 * Length(an);
     if (!(area > 0)) continue;
@@ -151,6 +148,9 @@ bool ThicknessSamples(const Surface& s, const features::Features& f,
           Vec3 c;
           for (int a = 0; a < 3; ++a)
             c[a] = p[0][a] + u * (p[1][a] - p[0][a]) + w * (p[2][a] - p[0][a]);
+          if (progress && ++cast % 1024 == 0 &&
+              !progress(std::min(1.0, cast / (limit + nt / stride + 1.0))))
+            return false;
           double th = InwardThickness(s, bvh, t, c, n, t_min);
           field->sample_points.insert(field->sample_points.end(), c.begin(),
                                       c.end());

@@ -53,8 +53,9 @@ LeafIndex LeafIndex::Of(const grid::Grid& g) {
   if (g.cells.empty()) x.min_level_ = 0;
   const int l = x.max_level_;
   const int64_t nx = x.Extent(l, 0), ny = x.Extent(l, 1), nz = x.Extent(l, 2);
+  // In double: at deep levels the product of the extents passes int64.
   if (x.min_level_ == l && !g.cells.empty() &&
-      static_cast<int64_t>(g.cells.size()) == nx * ny * nz) {
+      static_cast<double>(g.cells.size()) == double(nx) * double(ny) * double(nz)) {
     x.uniform_level_ = l;
     bool identity = true;
     x.lattice_.assign(g.cells.size(), 0xffffffffu);
@@ -126,14 +127,21 @@ int64_t LeafIndex::Find(int level, int64_t i, int64_t j, int64_t k) const {
   return -1;
 }
 
+int64_t LeafIndex::FindAtLevel(int level, const Vec3& p) const {
+  if (!HasLevel(level)) return -1;
+  double h = CellSize(level);
+  std::array<int64_t, 3> ijk;
+  for (int a = 0; a < 3; ++a) {
+    double u = std::floor((p[a] - origin_[a]) / h);
+    if (!(u >= 0 && u < static_cast<double>(Extent(level, a)))) return -1;
+    ijk[a] = static_cast<int64_t>(u);
+  }
+  return Find(level, ijk[0], ijk[1], ijk[2]);
+}
+
 int64_t LeafIndex::FindContaining(const Vec3& p) const {
   for (int level = max_level_; level >= min_level_; --level) {
-    if (!HasLevel(level)) continue;
-    double h = CellSize(level);
-    std::array<int64_t, 3> ijk;
-    for (int a = 0; a < 3; ++a)
-      ijk[a] = static_cast<int64_t>(std::floor((p[a] - origin_[a]) / h));
-    int64_t n = Find(level, ijk[0], ijk[1], ijk[2]);
+    int64_t n = FindAtLevel(level, p);
     if (n >= 0) return n;
   }
   return -1;

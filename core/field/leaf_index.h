@@ -36,6 +36,8 @@ class LeafIndex {
   int64_t Find(int level, int64_t i, int64_t j, int64_t k) const;
   /// Leaf containing p (floor per level, finest first), or -1.
   int64_t FindContaining(const Vec3& p) const;
+  /// The leaf at `level` whose cell holds p by that level's floor, or -1.
+  int64_t FindAtLevel(int level, const Vec3& p) const;
 
   const std::array<double, 3>& Origin() const { return origin_; }
   double CellSize(int level) const { return coarse_size_ / Pow3(level); }

@@ -75,7 +75,8 @@ void CollectAncestors(Pass* p) {
   const LeafIndex& x = p->index;
   const int l = x.MaxLevel();
   if (x.MinLevel() == l &&
-      static_cast<int64_t>(x.Count()) == x.Extent(l, 0) * x.Extent(l, 1) * x.Extent(l, 2))
+      static_cast<double>(x.Count()) ==
+          double(x.Extent(l, 0)) * double(x.Extent(l, 1)) * double(x.Extent(l, 2)))
     return;
   p->prune = true;
   for (std::size_t n = 0; n < x.Count(); ++n) {
@@ -202,14 +203,18 @@ void MarkThickness(Pass* p) {
 
 /** Curvature criterion: leaves holding more than one source point. */
 void MarkCurvature(Pass* p) {
-  std::vector<uint8_t> count(p->index.Count(), 0);
+  // A point counts for the leaf its floor lands in at that leaf's level, at
+  // every level: so a leaf's count depends on its own cell only (a point on a
+  // cell plane never moves between leaves with the rest of the grid).
+  const LeafIndex& x = p->index;
+  std::vector<uint8_t> count(x.Count(), 0);
   const std::vector<double>& sp = p->field.source_points;
-  for (std::size_t s = 0; s + 2 < sp.size(); s += 3) {
-    int64_t leaf = p->index.FindContaining({sp[s], sp[s + 1], sp[s + 2]});
-    if (leaf < 0 || count[leaf] >= 2) continue;
-    if (++count[leaf] == 2 && p->index.Cell(leaf).level < p->o.max_level)
-      p->mark[leaf] |= kCurvature;
-  }
+  for (std::size_t s = 0; s + 2 < sp.size(); s += 3)
+    for (int level = x.MinLevel(); level <= x.MaxLevel(); ++level) {
+      int64_t leaf = x.FindAtLevel(level, {sp[s], sp[s + 1], sp[s + 2]});
+      if (leaf < 0 || count[leaf] >= 2) continue;
+      if (++count[leaf] == 2 && level < p->o.max_level) p->mark[leaf] |= kCurvature;
+    }
 }
 
 /** Sizing: per-SF sizes on straddling leaves (triangles in the box). */

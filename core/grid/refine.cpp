@@ -132,12 +132,19 @@ std::size_t RefineBalanced(Grid* g, const std::vector<uint32_t>& cells,
  * level. False when the next pass would not fit the budget (the grid is then
  * the last pass that did). */
 bool RefineUpFront(const field::RefinementField& field, const field::FieldOptions& o,
-                   AdaptiveGridResult* r) {
-  for (int pass = 0; pass <= o.max_level; ++pass) {
+                   const FractionFn& progress, AdaptiveGridResult* r) {
+  for (int pass = 0; pass < o.max_level; ++pass) {
+    if (progress && !progress(0.5 * pass / o.max_level)) {
+      r->status = Status::kCancelled;
+      r->message = "cancelled while refining the grid";
+      return true;
+    }
+    // The field caps targets at its own max_level; o's may be lower (CapLevel).
     std::vector<int> target = field::TargetLevels(field, r->grid);
     std::vector<uint32_t> up;
     for (std::size_t n = 0; n < target.size(); ++n)
-      if (target[n] > r->grid.cells[n].level) up.push_back(static_cast<uint32_t>(n));
+      if (std::min(target[n], o.max_level) > r->grid.cells[n].level)
+        up.push_back(static_cast<uint32_t>(n));
     if (up.empty()) return true;
     if (RefinedCellCount(r->grid.cells.size(), up.size()) > o.max_cells) return false;
     Grid next = r->grid;
@@ -191,9 +198,10 @@ Status Evaluate(const field::RefinementField& field, const geometry::Bvh& bvh,
   return Status::kOk;
 }
 
-/** One round of step 2. Returns false when the loop ends. */
+/** One round of step 2 (the last one, `last`, only evaluates). Returns false
+ * when the loop ends. */
 bool RefineRoundOnce(const field::RefinementField& field, const geometry::Bvh& bvh,
-                     const field::FieldOptions& o, const FractionFn& progress,
+                     const field::FieldOptions& o, const FractionFn& progress, bool last,
                      std::vector<uint8_t>* flags, AdaptiveGridResult* r) {
   RefineRound round;
   Status st = Evaluate(field, bvh, o, progress, r->grid, flags, &round);
@@ -204,6 +212,13 @@ bool RefineRoundOnce(const field::RefinementField& field, const geometry::Bvh& b
   }
   r->rounds.push_back(round);
   if (round.ratio < o.alpha && (!o.strict_thickness || round.thickness == 0)) return false;
+  if (last) {
+    r->warnings.push_back({"max_rounds", "adaptive refinement stopped after " +
+                                             std::to_string(kMaxRounds) + " rounds: marked ratio " +
+                                             std::to_string(round.ratio) + ", " +
+                                             std::to_string(round.thickness) + " cells too thin"});
+    return false;
+  }
   std::vector<uint32_t> refinable;
   for (std::size_t n = 0; n < flags->size(); ++n)
     if ((*flags)[n] && r->grid.cells[n].level < o.max_level)
@@ -224,11 +239,12 @@ bool RefineRoundOnce(const field::RefinementField& field, const geometry::Bvh& b
   }
   Grid next = r->grid;
   std::vector<uint8_t> next_flags = *flags;
-  r->rounds.back().balance = RefineBalanced(&next, refinable, &next_flags);
+  const std::size_t balance = RefineBalanced(&next, refinable, &next_flags);
   if (static_cast<double>(next.cells.size()) > o.max_cells) {
     r->warnings.push_back(BudgetWarning(round, static_cast<double>(next.cells.size()), o.max_cells));
     return false;
   }
+  r->rounds.back().balance = balance;
   r->grid = std::move(next);
   *flags = std::move(next_flags);
   return true;
@@ -291,18 +307,16 @@ AdaptiveGridResult RefineToField(const Grid& coarse, const field::RefinementFiel
   }
   const field::FieldOptions capped = CapLevel(coarse, o, &r.warnings);
   r.grid = coarse;
-  if (!RefineUpFront(field, capped, &r))
+  if (!RefineUpFront(field, capped, progress, &r))
     r.warnings.push_back({"max_cells", "the levels the field asks for need more than "
                                        "--max-cells cells; refined as far as it fits"});
+  if (r.status != Status::kOk) return r;
   std::vector<uint8_t> flags(r.grid.cells.size(), kPending);
-  for (int round = 0; round < kMaxRounds; ++round) {
+  for (int round = 0; round <= kMaxRounds; ++round) {
     FractionFn step;
     if (progress)
       step = [&progress, round](double f) { return progress(1.0 - 1.0 / (round + 2 + f)); };
-    if (!RefineRoundOnce(field, bvh, capped, step, &flags, &r)) break;
-    if (round + 1 == kMaxRounds)
-      r.warnings.push_back({"max_rounds", "adaptive refinement stopped after " +
-                                              std::to_string(kMaxRounds) + " rounds"});
+    if (!RefineRoundOnce(field, bvh, capped, step, round == kMaxRounds, &flags, &r)) break;
   }
   for (const GridCell& c : r.grid.cells) r.finest_level = std::max<int>(r.finest_level, c.level);
   return r;

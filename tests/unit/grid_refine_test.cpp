@@ -237,6 +237,18 @@ TEST(RefineToField, MaxLevelCapIsReported) {
   EXPECT_EQ(r.finest_level, 1);
 }
 
+TEST(RefineToField, NeverPassesMaxLevelEvenWhenTheFieldAsks) {
+  // The field was built for level 6; the grid is asked for level 2.
+  field::FieldOptions o = ThicknessOnly(6);
+  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
+  o.max_level = 2;
+  AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
+  ASSERT_EQ(r.status, Status::kOk);
+  EXPECT_EQ(r.finest_level, 2);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_EQ(r.warnings.back().code, "max_level");
+}
+
 TEST(RefineToField, CancelStopsTheLoop) {
   field::FieldOptions o = ThicknessOnly(6);
   o.strict_thickness = false;
