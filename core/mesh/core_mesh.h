@@ -26,6 +26,13 @@ struct GridMeshResult {
 /// 3-refinement transition templates land.
 GridMeshResult GridToHexMesh(const grid::Grid& grid);
 
+/// Every leaf of any grid (uniform or mixed-level) as a hex, origin kGrid, corners shared
+/// where they coincide, level per hex, no quality values. On a mixed-level grid this is NOT
+/// a conforming mesh: a coarse leaf's face meets 9 finer faces with hanging nodes. It is
+/// for looking at the background grid (--dump-grid), not for analysis. Needs fewer than
+/// 2^21 finest-level cells along each axis (grid::RefineToField keeps 2^20).
+HexMesh LeavesToHexMesh(const grid::Grid& g);
+
 struct CoreResult {
   Status status = Status::kOk;
   std::string message;

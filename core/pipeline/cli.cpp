@@ -10,7 +10,7 @@ namespace hex::pipeline {
 namespace {
 
 struct CliArgs {
-  std::string input, output, report, dump_features, dump_field, sizing_path;
+  std::string input, output, report, dump_features, dump_field, dump_grid, sizing_path;
   Stage stage = Stage::kFinal;
   bool quiet = false, help = false;
   MeshOptions options;
@@ -59,6 +59,13 @@ bool ParseFlag(const std::vector<std::string>& args, std::size_t* i, CliArgs* c,
   if (name == "report") return c->report = value, true;
   if (name == "dump-features") return c->dump_features = value, true;
   if (name == "dump-field") return c->dump_field = value, true;
+  if (name == "dump-grid") {
+    io::MeshFormat f;
+    if (!io::FormatFromPath(value, &f))
+      return *error = "--dump-grid '" + value + "' must end in .vtk, .vtu, .mesh, .msh or .inp",
+             false;
+    return c->dump_grid = value, true;
+  }
   if (name == "sizing") return c->sizing_path = value, true;
   if (SetOption(c->options, name, value, error) != Status::kOk) return false;
   return true;
@@ -117,6 +124,27 @@ int Fail(const CliIo& io, int code, const std::string& message) {
   return code;
 }
 
+/** --dump-grid: the adaptive grid preview, with its figures and warnings on stderr. */
+int WriteAdaptiveGrid(const CliArgs& c, const Pipeline& p, const CliIo& io) {
+  Pipeline::AdaptivePreview a = p.AdaptiveGridPreview();
+  if (a.status != Status::kOk) return Fail(io, ExitCode(a.status), a.message);
+  io::MeshFormat f;
+  io::FormatFromPath(c.dump_grid, &f);
+  std::string error;
+  if (!io.write_file(c.dump_grid, io::WriteMesh(a.mesh, f), &error))
+    return Fail(io, 1, "cannot write '" + c.dump_grid + "': " + error);
+  if (!c.quiet) {
+    char figures[160];
+    std::snprintf(figures, sizeof figures,
+                  "%zu cells, finest level %d, %zu rounds, marked ratio %.3g, %zu cells too thin",
+                  a.mesh.HexCount(), a.finest_level, a.rounds, a.marked_ratio, a.thin_cells);
+    io.err("hexmesh: wrote " + c.dump_grid + " (adaptive grid preview, not conforming: " +
+           figures + ")\n");
+    for (const Warning& w : a.warnings) io.err("hexmesh: warning: adaptive grid: " + w.message + "\n");
+  }
+  return 0;
+}
+
 /** Writes the requested outputs of a successful run; exit status. */
 int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
   // A stage this build lacks falls back to the last one done (the pipeline's warning says so).
@@ -137,7 +165,7 @@ int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
     io.err("hexmesh: wrote " + c.output + " (" + std::to_string(m.HexCount()) + " hexes, " +
            std::to_string(m.NodeCount()) + " nodes, stage '" + StageName(out) + "')\n");
   }
-  return 0;
+  return c.dump_grid.empty() ? 0 : WriteAdaptiveGrid(c, p, io);
 }
 
 }  // namespace
@@ -153,6 +181,8 @@ std::string CliUsage() {
       "  --report FILE.json     write the run report (see README)\n"
       "  --dump-features FILE.vtk  surfaces (SF), feature curves (CL), corners (CV)\n"
       "  --dump-field FILE.vtk  refinement source points and target levels\n"
+      "  --dump-grid FILE.vtk   the adaptive 3-refinement grid the field asks for (a\n"
+      "                         preview: not conforming; the mesh still uses a uniform grid)\n"
       "  --sizing FILE.json     sizing field (see README)\n"
       "  --quiet                no progress lines\n"
       "  --help                 this text\n";

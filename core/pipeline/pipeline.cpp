@@ -11,6 +11,7 @@
 #include "core/geometry/bvh.h"
 #include "core/geometry/surface_repair.h"
 #include "core/grid/grid.h"
+#include "core/grid/refine.h"
 #include "core/io/stl.h"
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/state.h"
@@ -351,6 +352,37 @@ std::string Pipeline::FeaturesVtk() const {
 std::string Pipeline::FieldVtk() const {
   if (!s_->done[static_cast<int>(Stage::kGrid)]) return {};
   return field::FieldVtk(s_->field, &s_->grid);
+}
+
+Pipeline::AdaptivePreview Pipeline::AdaptiveGridPreview() const {
+  AdaptivePreview p;
+  if (!s_->done[static_cast<int>(Stage::kGrid)]) {
+    p.status = Status::kInvalidOption;
+    p.message = "the adaptive grid needs the grid stage (run at least --stage grid)";
+    return p;
+  }
+  try {
+    double h0 = s_->options.size > 0 ? s_->options.size : grid::DefaultCoarseSize(s_->stats.bbox);
+    grid::AdaptiveGridResult r = grid::RefineToField(grid::CoarseGrid(s_->stats.bbox, h0),
+                                                     s_->field, *s_->bvh,
+                                                     MakeFieldOptions(s_->options));
+    p.status = r.status;
+    p.message = r.message;
+    if (r.status != Status::kOk) return p;
+    p.mesh = mesh::LeavesToHexMesh(r.grid);
+    p.finest_level = r.finest_level;
+    p.rounds = r.rounds.size();
+    if (!r.rounds.empty()) {
+      p.marked_ratio = r.rounds.back().ratio;
+      p.thin_cells = r.rounds.back().thickness;
+    }
+    p.warnings = std::move(r.warnings);
+  } catch (const std::bad_alloc&) {
+    p = {};
+    p.status = Status::kInternal;
+    p.message = "out of memory while building the adaptive grid (lower --max-cells)";
+  }
+  return p;
 }
 
 }  // namespace hex::pipeline

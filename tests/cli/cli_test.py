@@ -114,6 +114,36 @@ def options_and_usage(tmp):
           and r["mesh"]["hexes"] == r["grid"]["cells"], p.stderr)
 
 
+def adaptive_grid_preview(tmp):
+    """--dump-grid: the adaptive grid's leaves tile the level-0 box exactly, use several
+    levels, and are far fewer than a uniform grid at the finest level."""
+    import meshio
+    import numpy as np
+    stl = os.path.join(PUBLIC, "u_block.stl")
+    out, rep, dump = (os.path.join(tmp, n) for n in ("ug.vtk", "ug.json", "ug_grid.vtk"))
+    p = run([stl, "-o", out, "--stage", "grid", "--report", rep, "--max-level", "4",
+             "--dump-grid", dump])
+    ok = p.returncode == 0 and "adaptive grid preview, not conforming" in p.stderr
+    check("--dump-grid runs and says it is a preview", ok, p.stderr)
+    if not ok:
+        return
+    m = meshio.read(dump)
+    hexes = m.cells_dict["hexahedron"]
+    corners = m.points[hexes]
+    volume = np.prod(corners.max(1) - corners.min(1), axis=1).sum()
+    g = json.load(open(rep))["grid"]
+    domain = np.prod(g["coarse_dims"]) * g["coarse_size"] ** 3
+    check("adaptive leaves tile the level-0 box", abs(volume - domain) <= 1e-9 * domain,
+          "%r vs %r" % (volume, domain))
+    levels = np.unique(m.cell_data["level"][0])
+    uniform = np.prod(g["coarse_dims"]) * 27.0 ** levels.max()
+    check("adaptive grid mixes levels and is smaller than uniform",
+          len(levels) >= 3 and len(hexes) < 0.1 * uniform, "%s, %d vs %d" % (levels, len(hexes), uniform))
+    p = run([stl, "-o", out, "--dump-grid", os.path.join(tmp, "g.txt")])
+    check("--dump-grid with a bad extension exits 2", p.returncode == 2 and "dump-grid" in p.stderr,
+          p.stderr)
+
+
 def main():
     if not os.path.exists(CLI):
         print("FAIL: %s not built (run tools/build)" % CLI)
@@ -122,6 +152,7 @@ def main():
         judged_models(tmp)
         bad_files(tmp)
         options_and_usage(tmp)
+        adaptive_grid_preview(tmp)
     passed = sum(results)
     failed = len(results) - passed
     print("%d passed, %d failed" % (passed, failed))

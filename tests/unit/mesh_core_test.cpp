@@ -7,6 +7,7 @@
 #include "common/surface_builder.h"
 #include "core/geometry/bvh.h"
 #include "core/grid/grid.h"
+#include "core/grid/refine.h"
 #include "core/mesh/core_mesh.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
@@ -133,6 +134,34 @@ TEST(CoreMeshTest, CancelStopsTheStage) {
   mesh::CoreResult r = mesh::ExtractCore(g, s, bvh, [&](double) { return ++calls < 3; });
   EXPECT_EQ(r.status, Status::kCancelled);
   EXPECT_EQ(r.mesh.HexCount(), 0u);
+}
+
+}  // namespace
+}  // namespace hex
+
+namespace hex {
+namespace {
+
+TEST(LeavesToHexMesh, SharesCoincidentCornersOfMixedLevels) {
+  Box3 b;
+  b.min = {0, 0, 0};
+  b.max = {1, 1, 1};
+  grid::Grid g = grid::CoarseGrid(b, 1.0);  // 2 x 2 x 2 level-0 cells
+  ASSERT_EQ(g.cells.size(), 8u);
+  g = grid::RefineCells(g, {0});
+  HexMesh m = mesh::LeavesToHexMesh(g);
+  EXPECT_EQ(m.HexCount(), 7u + 27u);
+  // 27 level-0 nodes plus the refined cell's 4^3 = 64, 8 of which are its own corners.
+  EXPECT_EQ(m.NodeCount(), 27u + 64u - 8u);
+  EXPECT_EQ(m.level.size(), m.HexCount());
+  double volume = 0;
+  for (std::size_t h = 0; h < m.HexCount(); ++h) {
+    const double* p0 = &m.positions[3 * m.hexes[8 * h]];
+    const double* p6 = &m.positions[3 * m.hexes[8 * h + 6]];  // the opposite corner
+    volume += (p6[0] - p0[0]) * (p6[1] - p0[1]) * (p6[2] - p0[2]);
+    EXPECT_GT(p6[0] - p0[0], 0);  // VTK order: corner 6 is (x1, y1, z1)
+  }
+  EXPECT_NEAR(volume, 8.0, 1e-12);
 }
 
 }  // namespace
