@@ -20,8 +20,9 @@
 // help, since the coarse neighbour keeps straddling). min_layers = 3 is exactly
 // that rule; min_layers <= 2 switches it off; min_layers = k > 3 asks, for one
 // of the 26 directions d, that the cells of its size at ijk + j * d (j = 1 ..
-// k - 2) are all interior. The local wall thickness (ray along -normal from every triangle
-// centroid, shape-diameter style) is measured too, so that ChooseUniformLevel
+// k - 2) are all interior. The local wall thickness (rays along -normal from
+// points spread over the triangles by area, shape-diameter style) is measured
+// too, so that ChooseUniformLevel and the adaptive grid's up-front step
 // can guess the level (cell edge <= thickness / min_layers) before verifying.
 //
 // Sizing: a cell whose edge is larger than the size asked at its location is
@@ -200,8 +201,8 @@ struct LevelChoice {
 /// passes, the warning is "max_level". ratio / thickness describe `level`.
 /// Guesses L from the thickness estimate, the global size and the source point
 /// binning, then verifies on implicit uniform grids (no cell list is built),
-/// moving down or up one level at a time. `progress` gets the fraction of the
-/// current level's evaluation (it restarts at 0 for each level tried).
+/// moving down or up one level at a time. `progress` rises monotonically
+/// (each level tried takes a share of what is left).
 LevelChoice ChooseUniformLevel(const RefinementField& field,
                                const grid::Grid& coarse,
                                const geometry::Bvh& bvh, const FieldOptions& o,

@@ -429,9 +429,16 @@ LevelChoice ChooseUniformLevel(const RefinementField& field,
   // know whether the criteria hold there too.
   FieldOptions unlimited = o;
   unlimited.max_level = 1 << 20;
+  int tried = 0;
   auto evaluate = [&](int level) {
+    FractionFn step;
+    if (progress)
+      step = [&progress, k = tried](double f) {
+        return progress(1.0 - 1.0 / (1.0 + k + f));
+      };
+    ++tried;
     MarkResult m = Mark(field, LeafIndex::Uniform(coarse, level), bvh,
-                        unlimited, progress);
+                        unlimited, step);
     if (m.status != Status::kOk) choice.status = m.status;
     return std::make_pair(
         m.ratio < o.alpha && (!o.strict_thickness || m.thickness == 0), m);
