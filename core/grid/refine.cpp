@@ -15,9 +15,11 @@
 namespace hex::grid {
 namespace {
 
-/// Rounds of step 2 before the loop gives up (each round refines cells to a
-/// finer level, so real grids stop far earlier).
-constexpr int kMaxRounds = 64;
+/// Rounds of step 2 before the loop gives up. Most grids need a handful; where
+/// balancing carries refinement along a crease line it advances about one
+/// coarse cell per round (fan, max-level 7: 91 rounds, each cheap because only
+/// new leaves are marked).
+constexpr int kMaxRounds = 256;
 /// Cells along an axis a level may have (the leaf index packs 20 bits per axis).
 constexpr int64_t kMaxAxisCells = (int64_t(1) << 20) - 2;
 /// Flag of a leaf not evaluated yet (the other bits are field::kMarkedBy*).

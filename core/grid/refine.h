@@ -43,7 +43,7 @@ struct AdaptiveGridResult {
   Grid grid;                       ///< balanced leaves
   std::size_t upfront_refined = 0;  ///< cells refined from the field data (step 1)
   std::vector<RefineRound> rounds;  ///< step 2; the last one is the final grid's state
-  std::vector<Warning> warnings;    ///< "max_cells", "max_level", "max_rounds" (64)
+  std::vector<Warning> warnings;    ///< "max_cells", "max_level", "max_rounds" (256)
   int finest_level = 0;
 };
 

@@ -381,8 +381,7 @@ void CheckThinWalled(const std::string& name, int max_level) {
   }
   EXPECT_EQ(away, 0u) << name;
   ASSERT_FALSE(r.warnings.empty());
-  EXPECT_TRUE(r.warnings.back().code == "max_level" || r.warnings.back().code == "max_rounds")
-      << r.warnings.back().code;
+  EXPECT_EQ(r.warnings.back().code, "max_level") << r.warnings.back().message;
   std::printf("[ refine ] %s: %zu cells (uniform level %d: %.0f), %zu rounds, %zu up front; "
               "%zu of %zu straddling cells without interior neighbour (%.3f%%; uniform level "
               "3: %zu of %zu, %.3f%%), %zu of them away from creases; %.2f s; %s\n",
