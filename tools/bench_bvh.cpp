@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "core/geometry/bvh.h"
+#include "tests/unit/common/shapes.h"  // the same generated torus as the BVH tests
 
 namespace {
 
@@ -30,30 +31,6 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kMajor = 1.0;
 constexpr double kMinor = 0.35;
 
-/** Closed outward torus of 2 * nu * nv triangles around the z axis. */
-Surface MakeTorus(int nu, int nv) {
-  Surface s;
-  for (int i = 0; i < nu; ++i) {
-    const double u = 2 * kPi * i / nu;
-    for (int j = 0; j < nv; ++j) {
-      const double v = 2 * kPi * j / nv;
-      const double rr = kMajor + kMinor * std::cos(v);
-      s.positions.insert(s.positions.end(), {rr * std::cos(u), rr * std::sin(u),
-                                             kMinor * std::sin(v)});
-    }
-  }
-  auto id = [&](int i, int j) {
-    return static_cast<uint32_t>((i % nu) * nv + (j % nv));
-  };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const uint32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1),
-                     d = id(i, j + 1);
-      s.triangles.insert(s.triangles.end(), {a, b, c, a, c, d});
-    }
-  }
-  return s;
-}
 
 /** Points on random triangles moved along the normal by up to +-offset. */
 std::vector<Vec3> NearSurfacePoints(const Surface& s, std::size_t n,
@@ -221,8 +198,8 @@ int main(int argc, char** argv) {
                  "minor_segments>=3]\n");
     return 2;
   }
-  BenchSurface("torus (large)", MakeTorus(nu, nv), 1000000, quick);
-  BenchSurface("torus (20k, core-mesh inside test)", MakeTorus(100, 100),
+  BenchSurface("torus (large)", hex::testing::Torus(nu, nv, kMajor, kMinor), 1000000, quick);
+  BenchSurface("torus (20k, core-mesh inside test)", hex::testing::Torus(100, 100, kMajor, kMinor),
                1000000, quick);
   return 0;
 }

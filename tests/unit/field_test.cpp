@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "common/field_model.h"
 #include "common/surface_builder.h"
 
 #include <algorithm>
@@ -136,23 +137,7 @@ double TestUniformCellCount(const grid::Grid& coarse, int level) {
 }
 
 // Everything a field test needs, built from one surface.
-struct Model {
-  Surface s;
-  features::Features f;
-  geometry::Bvh bvh;
-  RefinementField field;
-};
-
-Model MakeModel(Surface s, const FieldOptions& o = {}) {
-  Model m;
-  m.s = std::move(s);
-  m.f = features::IdentifyFeatures(m.s, {});
-  m.bvh = geometry::Bvh(m.s);
-  FieldResult r = BuildRefinementField(m.s, m.f, m.bvh, o);
-  EXPECT_EQ(r.status, Status::kOk) << r.message;
-  m.field = std::move(r.field);
-  return m;
-}
+using Model = testing::FieldModel;
 
 // Brute force on a uniform grid built by the grid library: straddling cells
 // (box overlaps the surface) lacking a vertex-adjacent interior cell (no
@@ -284,12 +269,12 @@ TEST(Field, BadSizingJsonIsInvalidOption) {
 TEST(Field, CurvatureSourcesFollowThePaper) {
   // Cube: every non-CL edge is flat -> no source.
   EXPECT_EQ(
-      MakeModel(BoxSurface({0, 0, 0}, {1, 1, 1}, 3)).field.source_points.size(),
+      testing::MakeFieldModel(BoxSurface({0, 0, 0}, {1, 1, 1}, 3)).field.source_points.size(),
       0u);
   // Sphere: no CL; every vertex has a curved edge -> one source per vertex.
   // Brute force: vertices on an edge whose two triangles' normals differ by > 5
   // deg. The poles' fan edges turn by ~1 deg only, so the poles get none.
-  Model sphere = MakeModel(UvSphere(32, 16));
+  Model sphere = testing::MakeFieldModel(UvSphere(32, 16));
   std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
   const Surface& ss = sphere.s;
   for (uint32_t t = 0; t < ss.TriangleCount(); ++t)
@@ -317,18 +302,18 @@ TEST(Field, CurvatureSourcesFollowThePaper) {
   EXPECT_EQ(want, ss.VertexCount() - 2);
   // Cylinder: side edges (11.25 deg) have both ends on the rims (CL): sources
   // along the vertical edge, round(2 / chord) each; the side diagonal is flat.
-  Model cyl = MakeModel(Cylinder(32));
+  Model cyl = testing::MakeFieldModel(Cylinder(32));
   double chord = 2 * std::sin(kPi / 32);
   long per_edge = std::lround(2 / chord);
   EXPECT_EQ(cyl.field.source_points.size(), 3u * 32 * per_edge);
   // eps above every dihedral: nothing.
   FieldOptions o;
   o.curvature_angle_deg = 20;
-  EXPECT_EQ(MakeModel(UvSphere(32, 16), o).field.source_points.size(), 0u);
+  EXPECT_EQ(testing::MakeFieldModel(UvSphere(32, 16), o).field.source_points.size(), 0u);
 }
 
 TEST(Field, CurvatureMarksCellsWithTwoSources) {
-  Model m = MakeModel(UvSphere(32, 16));
+  Model m = testing::MakeFieldModel(UvSphere(32, 16));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 0.5);
   FieldOptions o;
   o.min_layers = 1;  // curvature only
@@ -362,7 +347,7 @@ TEST(Field, CurvatureMarksCellsWithTwoSources) {
 // -------------------------------------------------------------------------
 
 TEST(Field, ThicknessOfAPlate) {
-  Model m = MakeModel(BoxSurface({0, 0, 0}, {10, 10, 0.3}, 4));
+  Model m = testing::MakeFieldModel(BoxSurface({0, 0, 0}, {10, 10, 0.3}, 4));
   ASSERT_FALSE(m.field.sample_thickness.empty());
   EXPECT_NEAR(m.field.thickness_min, 0.3, 1e-6);
   EXPECT_NEAR(m.field.thickness_estimate, 0.3, 1e-6);
@@ -387,7 +372,7 @@ TEST(Field, ThicknessOfAPlate) {
 }
 
 TEST(Field, ThinPlateMarkedUntilThreeLayersFit) {
-  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  Model m = testing::MakeFieldModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   FieldOptions o;
   o.max_level = 3;
@@ -419,7 +404,7 @@ TEST(Field, HollowBoxStrictThicknessHoldsAtChosenLevel) {
   SurfaceBuilder b;
   AddBox(&b, {0, 0, 0}, {4, 4, 4}, 4, false);
   AddBox(&b, {0.4, 0.4, 0.4}, {3.6, 3.6, 3.6}, 4, true);
-  Model m = MakeModel(b.Build());
+  Model m = testing::MakeFieldModel(b.Build());
   EXPECT_NEAR(m.field.thickness_estimate, 0.4, 1e-5);
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   FieldOptions o;
@@ -454,7 +439,7 @@ void CheckThinWalled(const std::string& name, double coarse_fraction,
       179;  // thickness only, so the level is the thickness's
   o.max_level = max_level;
   auto t0 = std::chrono::steady_clock::now();
-  Model m = MakeModel(std::move(s), o);
+  Model m = testing::MakeFieldModel(std::move(s), o);
   Box3 bb = BoundsOf(m.s);
   double longest = std::max(
       {bb.max[0] - bb.min[0], bb.max[1] - bb.min[1], bb.max[2] - bb.min[2]});
@@ -544,7 +529,7 @@ bool Touch(const Box3& a, const Box3& b) {
 
 TEST(Field, MixedLevelThicknessMatchesBruteForce) {
   // 0.4 thick plate: only level-2 cells (1/9) leave room for interior cells.
-  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  Model m = testing::MakeFieldModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   grid::Grid g = MixedGrid(coarse, [](const grid::GridCell& c) {
     return c.level == 0 ? c.ijk[0] == 1 && c.ijk[1] == 1 : c.ijk[0] % 3 != 1;
@@ -675,7 +660,7 @@ TEST(Field, SizingMarksWhereAsked) {
 }
 
 TEST(Field, CellBudgetCapsTheLevelWithWarning) {
-  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.15}, 3));
+  Model m = testing::MakeFieldModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.15}, 3));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   FieldOptions o;
   o.max_level = 4;
@@ -692,7 +677,7 @@ TEST(Field, CellBudgetCapsTheLevelWithWarning) {
 }
 
 TEST(Field, TargetLevelsAndVtk) {
-  Model m = MakeModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
+  Model m = testing::MakeFieldModel(BoxSurface({0.05, 0.05, 0.05}, {3.05, 3.05, 0.45}, 3));
   grid::Grid coarse = TestCoarseGrid(BoundsOf(m.s), 1.0);
   std::vector<int> t = TargetLevels(m.field, coarse);
   ASSERT_EQ(t.size(), coarse.cells.size());

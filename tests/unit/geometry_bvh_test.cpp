@@ -15,6 +15,7 @@
 
 #include "core/geometry/bvh.h"
 #include "core/geometry/bvh_internal.h"
+#include "common/shapes.h"
 
 namespace hex::geometry {
 namespace {
@@ -92,26 +93,7 @@ Surface Cube12() {
   return s;
 }
 
-/** Outward torus around z, major radius 1, minor 0.35, 2*nu*nv triangles. */
-Surface Torus(int nu, int nv) {
-  Surface s;
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const double u = 2 * kPi * i / nu, v = 2 * kPi * j / nv;
-      const double rr = 1.0 + 0.35 * std::cos(v);
-      AddVertex(s, {rr * std::cos(u), rr * std::sin(u), 0.35 * std::sin(v)});
-    }
-  }
-  auto id = [&](int i, int j) { return uint32_t((i % nu) * nv + (j % nv)); };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const uint32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1),
-                     d = id(i, j + 1);
-      s.triangles.insert(s.triangles.end(), {a, b, c, a, c, d});
-    }
-  }
-  return s;
-}
+using testing::Torus;
 
 /** Union of two surfaces (second's vertex ids shifted). */
 Surface Merge(const Surface& a, const Surface& b) {
@@ -714,7 +696,7 @@ ClosestHit BruteClosestWithin(const Surface& s, const Vec3& p, double max_d2) {
 /** Bit-identical hits (the cursor promises exactly Closest's answer). */
 void ExpectSameHit(const ClosestHit& got, const ClosestHit& want,
                    const Vec3& p) {
-  SCOPED_TRACE(testing::Message()
+  SCOPED_TRACE(::testing::Message()
                << "p = " << p[0] << " " << p[1] << " " << p[2]);
   ASSERT_EQ(got.triangle, want.triangle);
   EXPECT_EQ(got.distance2, want.distance2);

@@ -14,6 +14,8 @@
 #include <tuple>
 #include <vector>
 
+#include "common/field_model.h"
+#include "common/shapes.h"
 #include "common/surface_builder.h"
 #include "core/features/features.h"
 #include "core/field/field.h"
@@ -24,7 +26,6 @@ namespace {
 
 using testing::BoundsOf;
 using testing::LoadBinaryStl;
-using testing::SurfaceBuilder;
 using P3 = geometry::Vec3;
 
 bool Touch(const Box3& a, const Box3& b) {
@@ -146,42 +147,13 @@ TEST(Refine, BalanceOfRandomRefinementsMatchesBruteForce) {
 
 // ---- the refinement loop over the field
 
-struct Model {
-  Surface s;
-  features::Features f;
-  geometry::Bvh bvh;
-  field::RefinementField field;
-};
+using Model = testing::FieldModel;
 
-Model MakeModel(Surface s, const field::FieldOptions& o) {
-  Model m;
-  m.s = std::move(s);
-  m.f = features::IdentifyFeatures(m.s, {});
-  m.bvh = geometry::Bvh(m.s);
-  field::FieldResult r = field::BuildRefinementField(m.s, m.f, m.bvh, o);
-  EXPECT_EQ(r.status, Status::kOk) << r.message;
-  m.field = std::move(r.field);
-  return m;
-}
-
+/** testing::Box with adjacency, as the features stage needs it. */
 Surface Box(P3 lo, P3 hi) {
-  SurfaceBuilder b;
-  for (int a = 0; a < 3; ++a)
-    for (int side = 0; side < 2; ++side) {
-      int u = (a + 1) % 3, w = (a + 2) % 3;
-      P3 out = {0, 0, 0};
-      out[a] = side ? 1 : -1;
-      auto at = [&](int du, int dw) {
-        P3 p;
-        p[a] = side ? hi[a] : lo[a];
-        p[u] = du ? hi[u] : lo[u];
-        p[w] = dw ? hi[w] : lo[w];
-        return p;
-      };
-      b.Add(at(0, 0), at(1, 0), at(1, 1), out);
-      b.Add(at(0, 0), at(1, 1), at(0, 1), out);
-    }
-  return b.Build();
+  Surface s = testing::Box(lo, hi);
+  testing::FinishSurface(&s);
+  return s;
 }
 
 /** Options with the strict thickness rule as the only criterion. */
@@ -196,7 +168,7 @@ field::FieldOptions ThicknessOnly(int max_level) {
 TEST(RefineToField, ThinPlateGetsThreeLayersOnlyWhereNeeded) {
   // A 10 x 10 x 0.1 plate: the thickness rule needs cells of ~0.033 across it.
   field::FieldOptions o = ThicknessOnly(6);
-  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
+  Model m = testing::MakeFieldModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   Grid coarse = CoarseGrid(BoundsOf(m.s), 2.0);
   AdaptiveGridResult r = RefineToField(coarse, m.field, m.bvh, o);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
@@ -217,7 +189,7 @@ TEST(RefineToField, ThinPlateGetsThreeLayersOnlyWhereNeeded) {
 TEST(RefineToField, BudgetStopsWithWarningWithinBudget) {
   field::FieldOptions o = ThicknessOnly(8);
   o.max_cells = 3000;
-  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.01}), o);
+  Model m = testing::MakeFieldModel(Box({0, 0, 0}, {10, 10, 0.01}), o);
   AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
   ASSERT_EQ(r.status, Status::kOk);
   ASSERT_FALSE(r.warnings.empty());
@@ -228,7 +200,7 @@ TEST(RefineToField, BudgetStopsWithWarningWithinBudget) {
 
 TEST(RefineToField, MaxLevelCapIsReported) {
   field::FieldOptions o = ThicknessOnly(1);
-  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
+  Model m = testing::MakeFieldModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
   ASSERT_EQ(r.status, Status::kOk);
   ASSERT_FALSE(r.warnings.empty());
@@ -240,7 +212,7 @@ TEST(RefineToField, MaxLevelCapIsReported) {
 TEST(RefineToField, NeverPassesMaxLevelEvenWhenTheFieldAsks) {
   // The field was built for level 6; the grid is asked for level 2.
   field::FieldOptions o = ThicknessOnly(6);
-  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
+  Model m = testing::MakeFieldModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   o.max_level = 2;
   AdaptiveGridResult r = RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o);
   ASSERT_EQ(r.status, Status::kOk);
@@ -252,7 +224,7 @@ TEST(RefineToField, NeverPassesMaxLevelEvenWhenTheFieldAsks) {
 TEST(RefineToField, CancelStopsTheLoop) {
   field::FieldOptions o = ThicknessOnly(6);
   o.strict_thickness = false;
-  Model m = MakeModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
+  Model m = testing::MakeFieldModel(Box({0, 0, 0}, {10, 10, 0.1}), o);
   int calls = 0;
   AdaptiveGridResult r =
       RefineToField(CoarseGrid(BoundsOf(m.s), 2.0), m.field, m.bvh, o, [&](double f) {
@@ -340,7 +312,7 @@ void CheckThinWalled(const std::string& name, int max_level) {
   o.max_level = max_level;
   o.strict_thickness = true;
   auto t0 = std::chrono::steady_clock::now();
-  Model m = MakeModel(std::move(s), o);
+  Model m = testing::MakeFieldModel(std::move(s), o);
   Box3 bb = BoundsOf(m.s);
   Grid coarse = CoarseGrid(bb, DefaultCoarseSize(bb));
   AdaptiveGridResult r = RefineToField(coarse, m.field, m.bvh, o);

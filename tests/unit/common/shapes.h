@@ -58,6 +58,27 @@ inline Surface Box(std::array<double, 3> lo, std::array<double, 3> hi) {
   return s;
 }
 
+/** Closed outward torus around the z axis: 2 * nu * nv triangles, radii `major` and
+ * `minor`. Positions and triangles only (FinishSurface adds adjacency). */
+inline Surface Torus(int nu, int nv, double major = 1.0, double minor = 0.35) {
+  constexpr double kTwoPi = 6.28318530717958647692;
+  Surface s;
+  for (int i = 0; i < nu; ++i)
+    for (int j = 0; j < nv; ++j) {
+      const double u = kTwoPi * i / nu, v = kTwoPi * j / nv;
+      const double rr = major + minor * std::cos(v);
+      s.positions.insert(s.positions.end(),
+                         {rr * std::cos(u), rr * std::sin(u), minor * std::sin(v)});
+    }
+  auto id = [&](int i, int j) { return static_cast<uint32_t>((i % nu) * nv + (j % nv)); };
+  for (int i = 0; i < nu; ++i)
+    for (int j = 0; j < nv; ++j) {
+      const uint32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
+      s.triangles.insert(s.triangles.end(), {a, b, c, a, c, d});
+    }
+  return s;
+}
+
 /** UV sphere with outward triangles (poles as single vertices). */
 inline Surface Sphere(std::array<double, 3> c, double r, int nu = 24, int nv = 12) {
   Surface s;
