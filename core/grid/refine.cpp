@@ -174,8 +174,10 @@ Warning BudgetWarning(const RefineRound& round, double would_have, double max_ce
 Status Evaluate(const field::RefinementField& field, const geometry::Bvh& bvh,
                 const field::FieldOptions& o, const FractionFn& progress, const Grid& g,
                 std::vector<uint8_t>* flags, RefineRound* round) {
-  Grid pending = g;
-  pending.cells.clear();
+  Grid pending;  // the same box, only the pending leaves (no copy of the others)
+  pending.origin = g.origin;
+  pending.coarse_size = g.coarse_size;
+  pending.dims = g.dims;
   std::vector<uint32_t> where;
   for (std::size_t n = 0; n < g.cells.size(); ++n)
     if ((*flags)[n] == kPending) {
