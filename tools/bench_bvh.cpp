@@ -152,10 +152,21 @@ void BenchSurface(const char* name, const Surface& s, std::size_t nq,
   auto closest = [&](const Vec3& q) { return bvh.Closest(q).distance2; };
   auto winding = [&](const Vec3& q) { return bvh.WindingNumber(q); };
   TimeQueries("Closest, |offset| <= 0.1% diag, random order", close, closest);
-  // Same points, spatially coherent order (as a grid sweep issues them); the
-  // random-order row above is the issue-3 figure.
+  // Same points, spatially coherent order (as a grid sweep issues them). The
+  // issue-3 target (2M/s) is checked on the random-order rows: one Closest at
+  // a time above, and the batch below, which sorts the points itself.
   const std::vector<Vec3> close_z = MortonSorted(close);
   TimeQueries("Closest, |offset| <= 0.1% diag, Morton order", close_z, closest);
+  // The batch query (orders the points along a Morton curve itself).
+  {
+    std::vector<hex::geometry::ClosestHit> hits(close.size());
+    const Timer t;
+    bvh.ClosestMany(close.data(), close.size(), hits.data());
+    Row("ClosestMany, |offset| <= 0.1% diag, random", close.size(), t);
+    const Timer t2;
+    bvh.ClosestMany(close_z.data(), close_z.size(), hits.data());
+    Row("ClosestMany, |offset| <= 0.1% diag, Morton", close_z.size(), t2);
+  }
   // The cursor for coherent sweeps (same answers, seeded by the last one).
   hex::geometry::ClosestQuery cursor(bvh);
   auto seeded = [&](const Vec3& q) { return cursor.Closest(q).distance2; };

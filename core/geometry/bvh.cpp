@@ -16,6 +16,10 @@
 #include <new>
 #include <utility>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "core/geometry/bvh_internal.h"
 
 #if defined(__linux__) && !defined(__EMSCRIPTEN__)
@@ -653,19 +657,24 @@ Vec3 InverseDirection(const Vec3& dir) {
   return {1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]};
 }
 
+/** Starts loading the cache line at p (no effect on results). */
+inline void Prefetch(const void* p) {
+#if defined(__GNUC__) || defined(__clang__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
 /** Starts loading what a visit of `node` reads first (its children's pair, or
  * its leaf records), so that misses overlap. No effect on results. */
 inline void PrefetchBelow(const BvhNode& node, const BvhNode* nodes,
                           const uint32_t* tri) {
-#if defined(__GNUC__) || defined(__clang__)
   if (node.count) {
-    __builtin_prefetch(tri + kTriStride * node.first);
+    Prefetch(tri + kTriStride * node.first);
   } else {
-    __builtin_prefetch(nodes + node.first);
+    Prefetch(nodes + node.first);
   }
-#else
-  (void)node, (void)nodes, (void)tri;
-#endif
 }
 
 /** Traversal stack entry with the key (distance or ray t) it was pushed with.
@@ -703,12 +712,75 @@ void LeafOrderRecords(const Surface& s, const BigVector<uint32_t>& order,
   pos.resize(3 * std::size_t(used));
 }
 
+using internal::BvhWideNode;
+
+/** Collapses the binary tree into 4-wide nodes: a wide node holds its binary
+ * node's grandchildren (a leaf child stands for itself), in depth-first
+ * order. Leaves wide empty when the leaf encoding cannot hold the tree (2^29
+ * leaf-order entries or more) or its box reaches beyond +-1e30. */
+template <class NodeVec, class WideVec>
+void BuildWide(const NodeVec& nodes, std::size_t entries, WideVec& wide) {
+  wide.clear();
+  if (nodes.empty() || entries >= (std::size_t(1) << 29)) return;
+  for (int k = 0; k < 3; ++k) {
+    if (!(nodes[0].lo[k] >= -1e30f && nodes[0].hi[k] <= 1e30f)) return;
+  }
+  // Wide nodes: the root, then one per inner grandchild, at most half the
+  // binary nodes plus one. Reserving touches no memory; each node is written
+  // once as it is appended (fresh pages cost more than the collapse itself).
+  wide.reserve(nodes.size() / 2 + 1);
+  wide.emplace_back();
+  struct Task {
+    uint32_t node, wide;
+  };
+  std::vector<Task> stack = {{0, 0}};
+  while (!stack.empty()) {
+    const Task t = stack.back();
+    stack.pop_back();
+    uint32_t child[4];
+    int count = 0;
+    const BvhNode& b = nodes[t.node];
+    if (b.count) {
+      child[count++] = t.node;  // a root leaf
+    } else {
+      for (uint32_t c = b.first; c < b.first + 2; ++c) {
+        if (nodes[c].count) {
+          child[count++] = c;
+        } else {
+          child[count++] = nodes[c].first;
+          child[count++] = nodes[c].first + 1;
+        }
+      }
+    }
+    uint32_t slot_wide[4] = {};
+    for (int j = 0; j < count; ++j) {
+      if (nodes[child[j]].count) continue;
+      slot_wide[j] = static_cast<uint32_t>(wide.size());
+      wide.emplace_back();
+    }
+    BvhWideNode& w = wide[t.wide];
+    for (int j = 0; j < count; ++j) {
+      const BvhNode& c = nodes[child[j]];
+      for (int k = 0; k < 3; ++k) {
+        w.lo[k][j] = c.lo[k];
+        w.hi[k][j] = c.hi[k];
+      }
+      w.child[j] = c.count ? BvhWideNode::kLeaf | (c.count - 1) << 29 | c.first
+                           : slot_wide[j];
+    }
+    for (int j = count - 1; j >= 0; --j) {
+      if (!nodes[child[j]].count) stack.push_back({child[j], slot_wide[j]});
+    }
+  }
+}
+
 }  // namespace
 
 Bvh::Bvh(const Surface& surface) : triangle_count_(surface.TriangleCount()) {
   BuildData data;
   GatherTriangles(surface, data, bounds_);
   BuildTree(data, nodes_);
+  BuildWide(nodes_, data.id.size(), wide_);
   parent_.assign(nodes_.size(), 0);
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
     if (i == 1 || nodes_[i].count) continue;
@@ -727,10 +799,11 @@ void Bvh::FreeArray(void* p, std::size_t bytes) { FreeBig(p, bytes); }
 
 Box3 Bvh::Bounds() const { return bounds_; }
 
-void Bvh::ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const {
-  const BvhNode& node = nodes_[leaf];
+bool Bvh::ClosestInEntries(uint32_t first, uint32_t count, const Vec3& p,
+                           ClosestState& st) const {
   const double* pos = positions_.data();
-  for (uint32_t i = node.first; i < node.first + node.count; ++i) {
+  bool changed = false;
+  for (uint32_t i = first; i < first + count; ++i) {
     const uint32_t* t = &tri_[kTriStride * i];
     const internal::TrianglePoint tp = internal::ClosestPointOnTriangle(
         p, VertexAt(pos, t[0]), VertexAt(pos, t[1]), VertexAt(pos, t[2]));
@@ -740,9 +813,15 @@ void Bvh::ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const {
         (d2 == st.best_d2 && (st.best.triangle < 0 || id < st.best.triangle))) {
       st.best_d2 = d2;
       st.best = {id, tp.point, tp.bary, d2};
-      st.leaf = leaf;
+      changed = true;
     }
   }
+  return changed;
+}
+
+void Bvh::ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const {
+  const BvhNode& node = nodes_[leaf];
+  if (ClosestInEntries(node.first, node.count, p, st)) st.leaf = leaf;
 }
 
 void Bvh::ClosestInSubtree(uint32_t root, const Vec3& p,
@@ -779,13 +858,229 @@ void Bvh::ClosestInSubtree(uint32_t root, const Vec3& p,
   }
 }
 
+namespace {
+
+/** Float bound on the wide tree's computed squared box distances: a child
+ * whose computed value exceeds it is farther than sqrt(best_d2) from p. The
+ * float distance differs from the exact one to the same box by the rounding
+ * of p (u |p|, u = 2^-24 per coordinate) and of at most 7 float operations;
+ * the slack `pad` >= 4u max|p| and the factor 1 + 1e-6 cover both, and the
+ * result is rounded up. */
+inline float WideBound2(double best_d2, double pad) {
+  if (!(best_d2 < std::numeric_limits<double>::infinity())) return kFloatInf;
+  const double r = (std::sqrt(best_d2) + pad) * (1 + 1e-6);
+  const double b = r * r + 1e-30;
+  return b < kFloatMax ? RoundUp(b) : kFloatInf;
+}
+
+/** Computed squared distances from pf to the four child boxes of w. */
+inline F4 WideDistances(const BvhWideNode& w, const float* pf) {
+  F4 d2 = {0, 0, 0, 0};
+  const F4 zero = {0, 0, 0, 0};
+  for (int k = 0; k < 3; ++k) {
+    const F4 pk = {pf[k], pf[k], pf[k], pf[k]};
+    F4 lo, hi;
+    std::memcpy(&lo, w.lo[k], sizeof lo);
+    std::memcpy(&hi, w.hi[k], sizeof hi);
+    const F4 d = Max4(Max4(lo - pk, pk - hi), zero);
+    d2 = d2 + d * d;
+  }
+  return d2;
+}
+
+/** Bit j set when slot j of w holds a child whose computed squared distance
+ * is at most bound. */
+inline int WithinMask(const BvhWideNode& w, F4 d2, float bound) {
+#if defined(__SSE2__)
+  const __m128 le =
+      _mm_cmple_ps(reinterpret_cast<__m128>(d2), _mm_set1_ps(bound));
+  const __m128i empty =
+      _mm_cmpeq_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.child)),
+                      _mm_set1_epi32(-1));
+  return _mm_movemask_ps(_mm_andnot_ps(_mm_castsi128_ps(empty), le));
+#else
+  int mask = 0;
+  for (int j = 0; j < 4; ++j) {
+    if (w.child[j] != BvhWideNode::kEmpty && d2[j] <= bound) mask |= 1 << j;
+  }
+  return mask;
+#endif
+}
+
+/** Index of the lowest set bit (mask != 0). */
+inline int Lowest(int mask) {
+#if defined(__GNUC__) || defined(__clang__)
+  return __builtin_ctz(static_cast<unsigned>(mask));
+#else
+  int j = 0;
+  while (!(mask & (1 << j))) ++j;
+  return j;
+#endif
+}
+
+/** Wide traversal stack entry. */
+struct WideEntry {
+  uint32_t child;
+  float key;
+};
+
+}  // namespace
+
+void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
+  const float pf[3] = {static_cast<float>(p[0]), static_cast<float>(p[1]),
+                       static_cast<float>(p[2])};
+  const double pad =
+      2.4e-7 * std::max({std::fabs(p[0]), std::fabs(p[1]), std::fabs(p[2])});
+  float bound = WideBound2(st.best_d2, pad);
+  const BvhWideNode* wide = wide_.data();
+  const uint32_t* tri = tri_.data();
+  // Each visit pushes at most 3 entries; depth <= the binary depth.
+  WideEntry stack[3 * kStackSize];
+  int sp = 0;
+  uint32_t c = 0;  // the root
+  for (;;) {
+    if (c & BvhWideNode::kLeaf) {
+      const uint32_t first = c & ((1u << 29) - 1), count = ((c >> 29) & 3) + 1;
+      if (ClosestInEntries(first, count, p, st))
+        bound = WideBound2(st.best_d2, pad);
+    } else {
+      const BvhWideNode& w = wide[c];
+      const F4 d2 = WideDistances(w, pf);
+      int mask = WithinMask(w, d2, bound);
+      if (mask) {
+        int first = Lowest(mask);
+        mask &= mask - 1;
+        if (!mask) {  // one child: no sorting, nothing pushed
+          c = w.child[first];
+          continue;
+        }
+        // Two to four children: nearest first, the others pushed farthest
+        // first (equal keys keep slot order).
+        int slot[4] = {first};
+        int m = 1;
+        for (; mask; mask &= mask - 1) {
+          const int j = Lowest(mask);
+          int i = m++;
+          for (; i > 0 && d2[slot[i - 1]] > d2[j]; --i) slot[i] = slot[i - 1];
+          slot[i] = j;
+        }
+        for (int i = m - 1; i > 0; --i) {
+          const uint32_t far = w.child[slot[i]];
+          Prefetch(far & BvhWideNode::kLeaf
+                       ? static_cast<const void*>(
+                             tri + kTriStride * (far & ((1u << 29) - 1)))
+                       : static_cast<const void*>(wide + far));
+          stack[sp++] = {far, d2[slot[i]]};
+        }
+        c = w.child[slot[0]];
+        continue;
+      }
+    }
+    do {
+      if (sp == 0) return;
+      --sp;
+    } while (stack[sp].key > bound);
+    c = stack[sp].child;
+  }
+}
+
 ClosestHit Bvh::Closest(const Vec3& p, double max_distance2) const {
   ClosestState st;
   st.best_d2 = max_distance2;
   if (nodes_.empty() || !(BoxDistance2(nodes_[0], p) <= max_distance2))
     return st.best;
-  ClosestInSubtree(0, p, st);
+  bool wide = !wide_.empty();
+  for (int k = 0; k < 3; ++k) wide = wide && std::fabs(p[k]) < 1e30;
+  if (wide) {
+    ClosestWide(p, st);
+  } else {
+    ClosestInSubtree(0, p, st);
+  }
   return st.best;
+}
+
+namespace {
+
+/// ClosestMany prefetches the input point and output slot this many queries
+/// ahead.
+constexpr uint32_t kClosestAhead = 8;
+/// ClosestMany orders at most this many points at a time (bounds its scratch
+/// memory at 16 bytes per point of a chunk).
+constexpr std::size_t kClosestChunk = std::size_t(1) << 20;
+
+/** Spreads the low 10 bits of v to every third bit. */
+inline uint32_t Spread10(uint32_t v) {
+  v &= 0x3ffu;
+  v = (v | (v << 16)) & 0x030000ffu;
+  v = (v | (v << 8)) & 0x0300f00fu;
+  v = (v | (v << 4)) & 0x030c30c3u;
+  v = (v | (v << 2)) & 0x09249249u;
+  return v;
+}
+
+/** 30-bit Morton code of p on a 1024^3 lattice over `box` (clamped; NaN
+ * coordinates map to 0). */
+inline uint32_t MortonCode(const Vec3& p, const Box3& box) {
+  uint32_t code = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double ext = box.max[k] - box.min[k];
+    const double u = ext > 0 ? (p[k] - box.min[k]) / ext : 0.0;
+    const double c = u >= 0 ? (u < 1 ? u * 1024.0 : 1023.0) : 0.0;
+    code |= Spread10(static_cast<uint32_t>(c)) << k;
+  }
+  return code;
+}
+
+/** Indices [begin, begin + count) ordered by Morton code of their points
+ * (stable: equal codes keep index order). LSD radix sort, 3 passes of 10 bits.
+ */
+void MortonOrder(const Vec3* points, std::size_t begin, uint32_t count,
+                 const Box3& box, std::vector<uint32_t>& order,
+                 std::vector<uint32_t>& keys, std::vector<uint32_t>& scratch,
+                 std::vector<uint32_t>& scratch_keys) {
+  order.resize(count);
+  keys.resize(count);
+  scratch.resize(count);
+  scratch_keys.resize(count);
+  for (uint32_t i = 0; i < count; ++i) {
+    order[i] = i;
+    keys[i] = MortonCode(points[begin + i], box);
+  }
+  for (int shift = 0; shift < 30; shift += 10) {
+    uint32_t start[1025] = {};
+    for (uint32_t i = 0; i < count; ++i)
+      ++start[((keys[i] >> shift) & 1023) + 1];
+    for (int b = 0; b < 1024; ++b) start[b + 1] += start[b];
+    for (uint32_t i = 0; i < count; ++i) {
+      const uint32_t slot = start[(keys[i] >> shift) & 1023]++;
+      scratch[slot] = order[i];
+      scratch_keys[slot] = keys[i];
+    }
+    order.swap(scratch);
+    keys.swap(scratch_keys);
+  }
+}
+
+}  // namespace
+
+void Bvh::ClosestMany(const Vec3* points, std::size_t n, ClosestHit* out,
+                      double max_distance2) const {
+  std::vector<uint32_t> order, keys, scratch, scratch_keys;
+  for (std::size_t begin = 0; begin < n; begin += kClosestChunk) {
+    const uint32_t count =
+        static_cast<uint32_t>(std::min(kClosestChunk, n - begin));
+    MortonOrder(points, begin, count, bounds_, order, keys, scratch,
+                scratch_keys);
+    for (uint32_t i = 0; i < count; ++i) {
+      if (i + kClosestAhead < count) {  // the point and slot used soon
+        const std::size_t ahead = begin + order[i + kClosestAhead];
+        Prefetch(&points[ahead]);
+        Prefetch(&out[ahead]);
+      }
+      const std::size_t q = begin + order[i];
+      out[q] = Closest(points[q], max_distance2);
+    }
+  }
 }
 
 namespace {

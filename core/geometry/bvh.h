@@ -25,6 +25,18 @@ struct BvhNode {
   uint32_t first = 0;
   uint32_t count = 0;  ///< leaf: number of triangles (1..4); inner: 0
 };
+/// Node of the 4-wide tree that closest-point queries walk, collapsed from the
+/// binary tree (two binary levels per node; 128 bytes): the four children's
+/// float boxes side by side per axis.
+struct alignas(64) BvhWideNode {
+  float lo[3][4] = {};  ///< [axis][slot]
+  float hi[3][4] = {};
+  /// Per slot: a wide node index; kLeaf | (count - 1) << 29 | first leaf-order
+  /// entry; or kEmpty.
+  uint32_t child[4] = {kEmpty, kEmpty, kEmpty, kEmpty};
+  static constexpr uint32_t kLeaf = 0x80000000u;
+  static constexpr uint32_t kEmpty = 0xffffffffu;
+};
 /// Far-field data of a node for the winding number (same index as the node), 64
 /// bytes.
 struct BvhWinding {
@@ -58,7 +70,8 @@ class ClosestQuery;
 
 /// Built once from a Surface (copies what it needs, so the Surface may go
 /// away). All queries are const and thread-compatible. Binned-SAH tree, at most
-/// 4 triangles per leaf; the tree depends only on the input (same on native and
+/// 4 triangles per leaf, plus a 4-wide copy of its inner levels for closest
+/// points; the tree depends only on the input (same on native and
 /// WebAssembly builds). Triangles with an out-of-range vertex index or a
 /// non-finite corner are left out of the index (never reported). Triangle ids
 /// in results are indices into surface.triangles.
@@ -73,9 +86,23 @@ class Bvh {
   /// Closest point on the surface to p, searching within sqrt(max_distance2) (a
   /// triangle at exactly that distance counts). Exact point-triangle distance;
   /// ties go to the lowest triangle id. triangle = -1 when nothing is that
-  /// close.
+  /// close. Walks the 4-wide tree (float box distances against a bound padded
+  /// for the rounding of p to float, so no candidate is ever skipped); the
+  /// answer is the same as the binary tree's, bit for bit.
   ClosestHit Closest(
       const Vec3& p,
+      double max_distance2 = std::numeric_limits<double>::infinity()) const;
+
+  /// Closest() for many points at once: out[i] = Closest(points[i],
+  /// max_distance2), identical in every field. The points are visited in the
+  /// order of a Morton curve over the bounding box (a radix sort of 30-bit
+  /// codes, in chunks of 2^20 points), so that consecutive searches share
+  /// cached nodes, and each point and output slot is prefetched a few queries
+  /// ahead. For points in no particular order this is about 3x faster than a
+  /// loop over Closest on 1M triangles (tools/bench_bvh). Scratch: 16 bytes per
+  /// point of a chunk. out must hold n hits.
+  void ClosestMany(
+      const Vec3* points, std::size_t n, ClosestHit* out,
       double max_distance2 = std::numeric_limits<double>::infinity()) const;
 
   /// First hit of the ray origin + t*dir with t in (t_min, t_max]; dir need not
@@ -135,6 +162,13 @@ class Bvh {
   };
   /// Tests the triangles of leaf node `leaf` against the state.
   void ClosestInLeaf(uint32_t leaf, const Vec3& p, ClosestState& st) const;
+  /// Tests leaf-order entries [first, first + count); true when the best
+  /// changed (st.leaf is left alone).
+  bool ClosestInEntries(uint32_t first, uint32_t count, const Vec3& p,
+                        ClosestState& st) const;
+  /// The closest-point search over wide_ (same result as ClosestInSubtree(0)
+  /// except st.leaf); p finite and within the float range.
+  void ClosestWide(const Vec3& p, ClosestState& st) const;
   /// Depth-first, nearer child first search of the subtree at `root`, whose own
   /// box the caller has tested.
   void ClosestInSubtree(uint32_t root, const Vec3& p, ClosestState& st) const;
@@ -177,6 +211,9 @@ class Bvh {
   /// id.
   Array<uint32_t> tri_;
   Array<internal::BvhNode> nodes_;
+  /// The 4-wide closest-point tree (empty when the model is too large for it:
+  /// then Closest walks nodes_).
+  Array<internal::BvhWideNode> wide_;
   /// Parent of each node (0 for the root and the unused slot 1).
   Array<uint32_t> parent_;
   Array<internal::BvhWinding> winding_;
@@ -194,11 +231,11 @@ class Bvh {
 /// identical to Bvh::Closest(p, max_distance2) (same triangle, point, bary and
 /// distance2; ties to the lowest id); only the speed depends on the order. A
 /// point far from the anchor is searched from the root instead. Measured
-/// (tools/bench_bvh, points within 0.1% of the diagonal, Morton order): ~15%
-/// faster than Bvh::Closest on a 20k-triangle torus, no faster on 1M
-/// triangles; slower for scattered points. Holds a pointer to the Bvh, which
-/// must outlive it; one cursor per thread (the Bvh itself stays const and
-/// shareable).
+/// (tools/bench_bvh, points within 0.1% of the diagonal, Morton order): ~25%
+/// faster than Bvh::Closest (which walks the 4-wide tree) on a 20k-triangle
+/// torus, ~30% slower on 1M triangles and for scattered points. Holds a pointer
+/// to the Bvh, which must outlive it; one cursor per thread (the Bvh itself
+/// stays const and shareable).
 class ClosestQuery {
  public:
   explicit ClosestQuery(const Bvh& bvh) : bvh_(&bvh) {}

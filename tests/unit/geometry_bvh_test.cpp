@@ -8,14 +8,15 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "common/shapes.h"
 #include "core/geometry/bvh.h"
 #include "core/geometry/bvh_internal.h"
-#include "common/shapes.h"
 
 namespace hex::geometry {
 namespace {
@@ -894,6 +895,78 @@ TEST(BvhClosestExact, CursorSurvivesJumpsResetAndEmptyTrees) {
   ClosestQuery cur1(single);
   for (const Vec3& p : GridTiePoints(1))
     ExpectSameHit(cur1.Closest(p), BruteClosestWithin(one, p, 1e300), p);
+}
+
+/** ClosestMany against Closest, one point at a time, bit for bit. */
+void ExpectManyEqualsClosest(const Bvh& bvh, const std::vector<Vec3>& pts,
+                             double max_d2) {
+  std::vector<ClosestHit> got(pts.size());
+  bvh.ClosestMany(pts.data(), pts.size(), got.data(), max_d2);
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    ExpectSameHit(got[i], bvh.Closest(pts[i], max_d2), pts[i]);
+}
+
+TEST(BvhClosestExact, ClosestManyEqualsClosestPointByPoint) {
+  // Scattered, near-surface, tie and non-finite points, in an order with no
+  // coherence, with and without a distance limit.
+  const double kNan = std::numeric_limits<double>::quiet_NaN();
+  const double kInf = std::numeric_limits<double>::infinity();
+  std::vector<Surface> shapes = {Torus(60, 30), DuplicatedGrid(6),
+                                 Merge(Cube12(), Cube12())};
+  for (const Surface& s : shapes) {
+    const Bvh bvh(s);
+    Sampler smp;
+    std::vector<Vec3> pts;
+    for (int i = 0; i < 1500; ++i) pts.push_back(smp.InBox(bvh.Bounds(), 0.3));
+    for (int i = 0; i < 1500; ++i) {
+      const auto [q, n] = smp.OnTriangle(s, smp.Triangle(s));
+      pts.push_back(
+          internal::Add(q, internal::Scale(n, smp.Uniform(-1e-3, 1e-3))));
+    }
+    for (const Vec3& q : GridTiePoints(6)) pts.push_back(q);
+    pts.push_back({kNan, 0, 0});
+    pts.push_back({0, kInf, 0});
+    pts.push_back({1e35, -1e35, 0});
+    std::shuffle(pts.begin(), pts.end(), smp.rng);
+    ExpectManyEqualsClosest(bvh, pts, kInf);
+    ExpectManyEqualsClosest(bvh, pts, 0.01);
+    ExpectManyEqualsClosest(bvh, {}, kInf);  // nothing to do
+  }
+  const Bvh empty;
+  std::vector<ClosestHit> got(2);
+  const Vec3 two[2] = {{0, 0, 0}, {1, 1, 1}};
+  empty.ClosestMany(two, 2, got.data());
+  EXPECT_EQ(got[0].triangle, -1);
+  EXPECT_EQ(got[1].triangle, -1);
+}
+
+TEST(BvhClosestExact, SmallModelsFarFromTheOriginMatchBruteForce) {
+  // The 4-wide closest-point tree compares float distances from the point
+  // rounded to float: far from the origin that rounding (~0.06 here) dwarfs
+  // the model (radius 1e-3). Its bound must still never skip the answer; and
+  // at 1e-20 the float squares underflow.
+  for (const auto& [centre, radius] :
+       std::vector<std::pair<Vec3, double>>{{{1e6, -2e6, 3e5}, 1e-3},
+                                            {{0, 0, 0}, 1e-20},
+                                            {{-7.5, 1e3, 0.25}, 1e-6}}) {
+    const Surface s = Icosphere(3, centre, radius);
+    const Bvh bvh(s);
+    ClosestQuery cursor(bvh);
+    Sampler smp;
+    std::vector<Vec3> pts;
+    for (int i = 0; i < 400; ++i) {
+      pts.push_back(smp.InBox(bvh.Bounds(), 0.5));
+      const auto [q, n] = smp.OnTriangle(s, smp.Triangle(s));
+      pts.push_back(internal::Add(
+          q, internal::Scale(n, radius * smp.Uniform(-1e-3, 1e-3))));
+    }
+    for (const Vec3& p : pts) {
+      const ClosestHit want = BruteClosestWithin(s, p, 1e300);
+      ExpectSameHit(bvh.Closest(p), want, p);
+      ExpectSameHit(cursor.Closest(p), want, p);  // the binary tree's search
+    }
+    ExpectManyEqualsClosest(bvh, pts, 1e300);
+  }
 }
 
 TEST(BvhBuild, DeterministicAndIndependentOfInputCopies) {
