@@ -954,25 +954,26 @@ void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
           c = w.child[first];
           continue;
         }
-        // Two to four children: nearest first, the others pushed farthest
-        // first (equal keys keep slot order).
-        int slot[4] = {first};
-        int m = 1;
+        // Two to four children: go to the nearest, push the others (in slot
+        // order: once the first leaf is reached the bound is nearly final,
+        // and most pushed entries are dropped unvisited).
+        int near = first;
+        for (int rest = mask; rest; rest &= rest - 1) {
+          const int j = Lowest(rest);
+          if (d2[j] < d2[near]) near = j;
+        }
+        mask |= 1 << first;
+        mask &= ~(1 << near);
         for (; mask; mask &= mask - 1) {
           const int j = Lowest(mask);
-          int i = m++;
-          for (; i > 0 && d2[slot[i - 1]] > d2[j]; --i) slot[i] = slot[i - 1];
-          slot[i] = j;
-        }
-        for (int i = m - 1; i > 0; --i) {
-          const uint32_t far = w.child[slot[i]];
+          const uint32_t far = w.child[j];
           Prefetch(far & BvhWideNode::kLeaf
                        ? static_cast<const void*>(
                              tri + kTriStride * (far & ((1u << 29) - 1)))
                        : static_cast<const void*>(wide + far));
-          stack[sp++] = {far, d2[slot[i]]};
+          stack[sp++] = {far, d2[j]};
         }
-        c = w.child[slot[0]];
+        c = w.child[near];
         continue;
       }
     }
