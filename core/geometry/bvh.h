@@ -233,9 +233,9 @@ class Bvh {
 /// point far from the anchor is searched from the root instead. Measured
 /// (tools/bench_bvh, points within 0.1% of the diagonal, Morton order): ~25%
 /// faster than Bvh::Closest (which walks the 4-wide tree) on a 20k-triangle
-/// torus, ~30% slower on 1M triangles and for scattered points. Holds a pointer
-/// to the Bvh, which must outlive it; one cursor per thread (the Bvh itself
-/// stays const and shareable).
+/// torus, ~30% slower on 1M triangles; slower for scattered points. Holds a
+/// pointer to the Bvh, which must outlive it; one cursor per thread (the Bvh
+/// itself stays const and shareable).
 class ClosestQuery {
  public:
   explicit ClosestQuery(const Bvh& bvh) : bvh_(&bvh) {}
