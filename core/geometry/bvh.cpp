@@ -65,7 +65,8 @@ constexpr float kFloatMax = std::numeric_limits<float>::max();
 constexpr float kFloatInf = std::numeric_limits<float>::infinity();
 
 inline Vec3 VertexAt(const double* pos, uint32_t v) {
-  return {pos[3 * v], pos[3 * v + 1], pos[3 * v + 2]};
+  const double* q = pos + 3 * std::size_t(v);
+  return {q[0], q[1], q[2]};
 }
 
 using internal::BvhNode;
@@ -888,25 +889,6 @@ inline F4 WideDistances(const BvhWideNode& w, const float* pf) {
   return d2;
 }
 
-/** Bit j set when slot j of w holds a child whose computed squared distance
- * is at most bound. */
-inline int WithinMask(const BvhWideNode& w, F4 d2, float bound) {
-#if defined(__SSE2__)
-  const __m128 le =
-      _mm_cmple_ps(reinterpret_cast<__m128>(d2), _mm_set1_ps(bound));
-  const __m128i empty =
-      _mm_cmpeq_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.child)),
-                      _mm_set1_epi32(-1));
-  return _mm_movemask_ps(_mm_andnot_ps(_mm_castsi128_ps(empty), le));
-#else
-  int mask = 0;
-  for (int j = 0; j < 4; ++j) {
-    if (w.child[j] != BvhWideNode::kEmpty && d2[j] <= bound) mask |= 1 << j;
-  }
-  return mask;
-#endif
-}
-
 /** Index of the lowest set bit (mask != 0). */
 inline int Lowest(int mask) {
 #if defined(__GNUC__) || defined(__clang__)
@@ -915,6 +897,36 @@ inline int Lowest(int mask) {
   int j = 0;
   while (!(mask & (1 << j))) ++j;
   return j;
+#endif
+}
+
+/** Slots of w holding a child whose computed squared distance is at most
+ * bound (bit j for slot j); sets near to the nearest of them (the lowest slot
+ * on ties) when there is one. */
+inline int NearestWithin(const BvhWideNode& w, F4 d2, float bound, int& near) {
+#if defined(__SSE2__)
+  const __m128 dv = reinterpret_cast<__m128>(d2);
+  const __m128i empty =
+      _mm_cmpeq_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(w.child)),
+                      _mm_set1_epi32(-1));
+  const __m128 ok = _mm_andnot_ps(_mm_castsi128_ps(empty),
+                                  _mm_cmple_ps(dv, _mm_set1_ps(bound)));
+  const int mask = _mm_movemask_ps(ok);
+  if (!mask) return 0;
+  const __m128 dm =
+      _mm_or_ps(_mm_and_ps(ok, dv), _mm_andnot_ps(ok, _mm_set1_ps(kFloatInf)));
+  __m128 m = _mm_min_ps(dm, _mm_shuffle_ps(dm, dm, _MM_SHUFFLE(2, 3, 0, 1)));
+  m = _mm_min_ps(m, _mm_shuffle_ps(m, m, _MM_SHUFFLE(1, 0, 3, 2)));
+  near = Lowest(_mm_movemask_ps(_mm_cmpeq_ps(dm, m)) & mask);
+  return mask;
+#else
+  int mask = 0;
+  for (int j = 0; j < 4; ++j) {
+    if (w.child[j] == BvhWideNode::kEmpty || !(d2[j] <= bound)) continue;
+    if (!mask || d2[j] < d2[near]) near = j;
+    mask |= 1 << j;
+  }
+  return mask;
 #endif
 }
 
@@ -934,8 +946,9 @@ void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
   float bound = WideBound2(st.best_d2, pad);
   const BvhWideNode* wide = wide_.data();
   const uint32_t* tri = tri_.data();
-  // Each visit pushes at most 3 entries; depth <= the binary depth.
-  WideEntry stack[3 * kStackSize];
+  // Each visit pushes at most 3 entries and writes 4 (branch-free); depth <=
+  // the binary depth.
+  WideEntry stack[3 * kStackSize + 4];
   int sp = 0;
   uint32_t c = 0;  // the root
   for (;;) {
@@ -946,32 +959,24 @@ void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
     } else {
       const BvhWideNode& w = wide[c];
       const F4 d2 = WideDistances(w, pf);
-      int mask = WithinMask(w, d2, bound);
+      int near = 0;
+      const int mask = NearestWithin(w, d2, bound, near);
       if (mask) {
-        int first = Lowest(mask);
-        mask &= mask - 1;
-        if (!mask) {  // one child: no sorting, nothing pushed
-          c = w.child[first];
-          continue;
+        // The nearest child next; the others pushed (all four slots written,
+        // only the wanted ones kept: no branch per child).
+        const int rest = mask & ~(1 << near);
+        float key[4];
+        std::memcpy(key, &d2, sizeof key);
+        for (int j = 0; j < 4; ++j) {
+          stack[sp] = {w.child[j], key[j]};
+          sp += (rest >> j) & 1;
         }
-        // Two to four children: go to the nearest, push the others (in slot
-        // order: once the first leaf is reached the bound is nearly final,
-        // and most pushed entries are dropped unvisited).
-        int near = first;
-        for (int rest = mask; rest; rest &= rest - 1) {
-          const int j = Lowest(rest);
-          if (d2[j] < d2[near]) near = j;
-        }
-        mask |= 1 << first;
-        mask &= ~(1 << near);
-        for (; mask; mask &= mask - 1) {
-          const int j = Lowest(mask);
-          const uint32_t far = w.child[j];
+        if (rest) {
+          const uint32_t far = stack[sp - 1].child;
           Prefetch(far & BvhWideNode::kLeaf
                        ? static_cast<const void*>(
                              tri + kTriStride * (far & ((1u << 29) - 1)))
                        : static_cast<const void*>(wide + far));
-          stack[sp++] = {far, d2[j]};
         }
         c = w.child[near];
         continue;
