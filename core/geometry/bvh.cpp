@@ -722,7 +722,7 @@ using internal::BvhWideNode;
 template <class NodeVec, class WideVec>
 void BuildWide(const NodeVec& nodes, std::size_t entries, WideVec& wide) {
   wide.clear();
-  if (nodes.empty() || entries >= (std::size_t(1) << 29)) return;
+  if (nodes.empty() || entries > BvhWideNode::kFirstMask) return;
   for (int k = 0; k < 3; ++k) {
     if (!(nodes[0].lo[k] >= -1e30f && nodes[0].hi[k] <= 1e30f)) return;
   }
@@ -766,8 +766,10 @@ void BuildWide(const NodeVec& nodes, std::size_t entries, WideVec& wide) {
         w.lo[k][j] = c.lo[k];
         w.hi[k][j] = c.hi[k];
       }
-      w.child[j] = c.count ? BvhWideNode::kLeaf | (c.count - 1) << 29 | c.first
-                           : slot_wide[j];
+      w.child[j] = c.count
+                       ? BvhWideNode::kLeaf |
+                             (c.count - 1) << BvhWideNode::kCountShift | c.first
+                       : slot_wide[j];
     }
     for (int j = count - 1; j >= 0; --j) {
       if (!nodes[child[j]].count) stack.push_back({child[j], slot_wide[j]});
@@ -953,7 +955,8 @@ void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
   uint32_t c = 0;  // the root
   for (;;) {
     if (c & BvhWideNode::kLeaf) {
-      const uint32_t first = c & ((1u << 29) - 1), count = ((c >> 29) & 3) + 1;
+      const uint32_t first = c & BvhWideNode::kFirstMask;
+      const uint32_t count = ((c >> BvhWideNode::kCountShift) & 3) + 1;
       if (ClosestInEntries(first, count, p, st))
         bound = WideBound2(st.best_d2, pad);
     } else {
@@ -975,7 +978,7 @@ void Bvh::ClosestWide(const Vec3& p, ClosestState& st) const {
           const uint32_t far = stack[sp - 1].child;
           Prefetch(far & BvhWideNode::kLeaf
                        ? static_cast<const void*>(
-                             tri + kTriStride * (far & ((1u << 29) - 1)))
+                             tri + kTriStride * (far & BvhWideNode::kFirstMask))
                        : static_cast<const void*>(wide + far));
         }
         c = w.child[near];

@@ -31,11 +31,13 @@ struct BvhNode {
 struct alignas(64) BvhWideNode {
   float lo[3][4] = {};  ///< [axis][slot]
   float hi[3][4] = {};
-  /// Per slot: a wide node index; kLeaf | (count - 1) << 29 | first leaf-order
-  /// entry; or kEmpty.
+  /// Per slot: a wide node index; kLeaf | (count - 1) << kCountShift | first
+  /// leaf-order entry; or kEmpty.
   uint32_t child[4] = {kEmpty, kEmpty, kEmpty, kEmpty};
   static constexpr uint32_t kLeaf = 0x80000000u;
   static constexpr uint32_t kEmpty = 0xffffffffu;
+  static constexpr int kCountShift = 29;
+  static constexpr uint32_t kFirstMask = (1u << kCountShift) - 1;
 };
 /// Far-field data of a node for the winding number (same index as the node), 64
 /// bytes.
