@@ -773,13 +773,24 @@ TEST(BvhClosestExact, MatchesBruteForceOnCubeCornersAndEdges) {
   }
 }
 
-/** Random, near-surface and on-vertex points in random order, through both
- * entry points, with and without a distance limit. */
-void CheckCursorAgainstBrute(const Surface& s, int count) {
+/** ClosestMany against Closest, one point at a time, bit for bit. */
+void ExpectManyEqualsClosest(const Bvh& bvh, const std::vector<Vec3>& pts,
+                             double max_d2) {
+  std::vector<ClosestHit> got(pts.size());
+  bvh.ClosestMany(pts.data(), pts.size(), got.data(), max_d2);
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    ExpectSameHit(got[i], bvh.Closest(pts[i], max_d2), pts[i]);
+}
+
+/** Random, near-surface and on-vertex points in random order, through every
+ * entry point (Closest, the cursor, ClosestMany), with and without a distance
+ * limit. */
+void CheckClosestAgainstBrute(const Surface& s, int count) {
   const Bvh bvh(s);
   ClosestQuery cursor(bvh);
   Sampler smp;
   const double diag = Diagonal(s);
+  std::vector<Vec3> pts;
   for (int i = 0; i < count; ++i) {
     Vec3 p;
     switch (i % 3) {
@@ -800,15 +811,17 @@ void CheckCursorAgainstBrute(const Surface& s, int count) {
     const ClosestHit want = BruteClosestWithin(s, p, max_d2);
     ExpectSameHit(bvh.Closest(p, max_d2), want, p);
     ExpectSameHit(cursor.Closest(p, max_d2), want, p);
+    pts.push_back(p);
   }
+  ExpectManyEqualsClosest(bvh, pts, 1e300);
 }
 
 TEST(BvhClosestExact, RandomPointsMatchBruteForce) {
-  CheckCursorAgainstBrute(Icosphere(3), 600);
-  CheckCursorAgainstBrute(Torus(60, 30), 600);
+  CheckClosestAgainstBrute(Icosphere(3), 600);
+  CheckClosestAgainstBrute(Torus(60, 30), 600);
   Surface two = Merge(Icosphere(2), Icosphere(2, {0.3, 0, 0}, 0.9));
   two = Merge(two, Icosphere(2));  // an exact duplicate shell
-  CheckCursorAgainstBrute(two, 600);
+  CheckClosestAgainstBrute(two, 600);
 }
 
 TEST(BvhClosestExact, CursorEqualsClosestInGridSweeps) {
@@ -897,15 +910,6 @@ TEST(BvhClosestExact, CursorSurvivesJumpsResetAndEmptyTrees) {
     ExpectSameHit(cur1.Closest(p), BruteClosestWithin(one, p, 1e300), p);
 }
 
-/** ClosestMany against Closest, one point at a time, bit for bit. */
-void ExpectManyEqualsClosest(const Bvh& bvh, const std::vector<Vec3>& pts,
-                             double max_d2) {
-  std::vector<ClosestHit> got(pts.size());
-  bvh.ClosestMany(pts.data(), pts.size(), got.data(), max_d2);
-  for (std::size_t i = 0; i < pts.size(); ++i)
-    ExpectSameHit(got[i], bvh.Closest(pts[i], max_d2), pts[i]);
-}
-
 TEST(BvhClosestExact, ClosestManyEqualsClosestPointByPoint) {
   // Scattered, near-surface, tie and non-finite points, in an order with no
   // coherence, with and without a distance limit.
@@ -949,23 +953,7 @@ TEST(BvhClosestExact, SmallModelsFarFromTheOriginMatchBruteForce) {
        std::vector<std::pair<Vec3, double>>{{{1e6, -2e6, 3e5}, 1e-3},
                                             {{0, 0, 0}, 1e-20},
                                             {{-7.5, 1e3, 0.25}, 1e-6}}) {
-    const Surface s = Icosphere(3, centre, radius);
-    const Bvh bvh(s);
-    ClosestQuery cursor(bvh);
-    Sampler smp;
-    std::vector<Vec3> pts;
-    for (int i = 0; i < 400; ++i) {
-      pts.push_back(smp.InBox(bvh.Bounds(), 0.5));
-      const auto [q, n] = smp.OnTriangle(s, smp.Triangle(s));
-      pts.push_back(internal::Add(
-          q, internal::Scale(n, radius * smp.Uniform(-1e-3, 1e-3))));
-    }
-    for (const Vec3& p : pts) {
-      const ClosestHit want = BruteClosestWithin(s, p, 1e300);
-      ExpectSameHit(bvh.Closest(p), want, p);
-      ExpectSameHit(cursor.Closest(p), want, p);  // the binary tree's search
-    }
-    ExpectManyEqualsClosest(bvh, pts, 1e300);
+    CheckClosestAgainstBrute(Icosphere(3, centre, radius), 900);
   }
 }
 
