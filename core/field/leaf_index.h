@@ -52,11 +52,16 @@ class LeafIndex {
   }
   int MinLevel() const { return min_level_; }
   int MaxLevel() const { return max_level_; }
+  /// True when the leaves are one complete uniform grid (every cell of one
+  /// level).
+  bool IsCompleteUniform() const { return mode_ != Mode::kHash; }
   static int64_t Pow3(int level);
+  /// Packed (level, ijk) of a cell, 20 bits per axis: the hash key of the
+  /// mixed-level mode, also usable as a set key by callers.
+  static uint64_t Key(int level, int64_t i, int64_t j, int64_t k);
 
  private:
   enum class Mode { kImplicit, kIdentity, kLattice, kHash };
-  static uint64_t Key(int level, int64_t i, int64_t j, int64_t k);
   void BuildHash();
   Mode mode_ = Mode::kImplicit;
   const grid::Grid* grid_ = nullptr;

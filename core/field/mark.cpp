@@ -62,29 +62,18 @@ struct Pass {
   /// Packed (level, ijk) of every proper ancestor of a leaf, when the leaves
   /// are not one complete uniform grid (prunes FindStraddling's descent).
   std::unordered_set<uint64_t> ancestors;
-  bool prune = false;
 };
-
-uint64_t PackCell(int level, int64_t i, int64_t j, int64_t k) {
-  return static_cast<uint64_t>(level) << 60 | static_cast<uint64_t>(i + 1) << 40 |
-         static_cast<uint64_t>(j + 1) << 20 | static_cast<uint64_t>(k + 1);
-}
 
 /** Fills p->ancestors unless the leaves form one complete uniform grid. */
 void CollectAncestors(Pass* p) {
   const LeafIndex& x = p->index;
-  const int l = x.MaxLevel();
-  if (x.MinLevel() == l &&
-      static_cast<double>(x.Count()) ==
-          double(x.Extent(l, 0)) * double(x.Extent(l, 1)) * double(x.Extent(l, 2)))
-    return;
-  p->prune = true;
+  if (x.IsCompleteUniform()) return;
   for (std::size_t n = 0; n < x.Count(); ++n) {
     grid::GridCell c = x.Cell(n);
     int64_t i = c.ijk[0], j = c.ijk[1], k = c.ijk[2];
     for (int m = c.level - 1; m >= 0; --m) {
       i /= 3, j /= 3, k /= 3;
-      if (!p->ancestors.insert(PackCell(m, i, j, k)).second) break;
+      if (!p->ancestors.insert(LeafIndex::Key(m, i, j, k)).second) break;
     }
   }
 }
@@ -108,7 +97,8 @@ void FindStraddling(Pass* p, int level, int64_t i, int64_t j, int64_t k) {
   // Cheap lookups first: regions holding no leaf need no surface query.
   int64_t leaf = x.Find(level, i, j, k);
   if (leaf < 0 && (level >= x.MaxLevel() ||
-                   (p->prune && !p->ancestors.count(PackCell(level, i, j, k)))))
+                   (!p->ancestors.empty() &&
+                    !p->ancestors.count(LeafIndex::Key(level, i, j, k)))))
     return;
   if (!p->bvh.BoxOverlapsAny(x.CellBox(c))) return;
   if (leaf >= 0) {
@@ -142,7 +132,7 @@ bool InteriorAt(Pass* p, int level, int64_t i, int64_t j, int64_t k) {
   int64_t leaf = x.Find(level, i, j, k);
   if (leaf >= 0) return Interior(p, leaf);
   auto [it, added] =
-      p->virtual_interior.try_emplace(PackCell(level, i, j, k), false);
+      p->virtual_interior.try_emplace(LeafIndex::Key(level, i, j, k), false);
   if (added) {
     grid::GridCell c;
     c.ijk = {static_cast<int32_t>(i), static_cast<int32_t>(j),
@@ -307,7 +297,7 @@ void MarkSizing(Pass* p) {
 MarkResult Mark(const RefinementField& field, const LeafIndex& index,
                 const geometry::Bvh& bvh, const FieldOptions& o,
                 const FractionFn& progress) {
-  Pass p{field, index, bvh, o, {}, {}, {}, 0, &progress, false, {}, {}, false};
+  Pass p{field, index, bvh, o, {}, {}, {}, 0, &progress, false, {}, {}};
   CollectAncestors(&p);
   const std::size_t n = index.Count();
   p.straddle.assign(n, 0);

@@ -130,16 +130,16 @@ namespace {
 using State = Pipeline::State;
 
 /** A stage's progress callback for a step covering [from, to] of the stage. */
+/** Level-0 cell edge: --size, or the default from the bounding box. */
+double CoarseSize(const MeshOptions& o, const Box3& bbox) {
+  return o.size > 0 ? o.size : grid::DefaultCoarseSize(bbox);
+}
+
 FractionFn StageSpan(const ProgressFn& progress, Stage s, double from, double to) {
   if (!progress) return nullptr;
   return [progress, s, from, to](double f) { return progress(s, from + (to - from) * f); };
 }
 
-/** Adapts the pipeline progress callback to one stage's fraction callback. */
-mesh::FractionFn StageProgress(const ProgressFn& progress, Stage s) {
-  if (!progress) return nullptr;
-  return [progress, s](double f) { return progress(s, f); };
-}
 
 Status RunRead(State& s, const ProgressFn&) {
   io::StlReadOptions ro;
@@ -192,7 +192,7 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   s.field = std::move(fr.field);
   s.warnings[2] = std::move(fr.warnings);
   if (progress && !progress(Stage::kGrid, 0.3)) return Status::kCancelled;
-  double h0 = s.options.size > 0 ? s.options.size : grid::DefaultCoarseSize(s.stats.bbox);
+  double h0 = CoarseSize(s.options, s.stats.bbox);
   // Check the budget before anything is allocated (a tiny --size would ask for billions).
   double coarse_cells = grid::CoarseCellCount(s.stats.bbox, h0);
   if (!(coarse_cells <= s.options.max_cells)) {
@@ -231,7 +231,7 @@ Status RunGrid(State& s, const ProgressFn& progress) {
 }
 
 Status RunCore(State& s, const ProgressFn& progress) {
-  mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageProgress(progress, Stage::kCore));
+  mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageSpan(progress, Stage::kCore, 0, 1));
   if (cr.status != Status::kOk) {
     s.message = cr.message;
     const Box3& b = s.stats.bbox;
@@ -362,7 +362,7 @@ Pipeline::AdaptivePreview Pipeline::AdaptiveGridPreview() const {
     return p;
   }
   try {
-    double h0 = s_->options.size > 0 ? s_->options.size : grid::DefaultCoarseSize(s_->stats.bbox);
+    double h0 = CoarseSize(s_->options, s_->stats.bbox);
     grid::AdaptiveGridResult r = grid::RefineToField(grid::CoarseGrid(s_->stats.bbox, h0),
                                                      s_->field, *s_->bvh,
                                                      MakeFieldOptions(s_->options));
