@@ -90,18 +90,18 @@ std::vector<double> CurvatureSources(const Surface& s,
   return points;
 }
 
-/** Distance along -normal from the centroid of t to where the ray leaves the
- * solid, inf when it never does. Crossings are counted (entering another shell
+/** Distance along -normal from `start` (a point on t) to where the ray leaves
+ * the solid, inf when it never does. Crossings are counted (entering another shell
  * raises the depth, leaving lowers it), so overlapping shells (a union) measure
  * their combined thickness. */
 double InwardThickness(const Surface& s, const geometry::Bvh& bvh,
-                       std::size_t t, const Vec3& centroid, const Vec3& normal,
+                       std::size_t t, const Vec3& start, const Vec3& normal,
                        double t_min) {
   const Vec3 dir = {-normal[0], -normal[1], -normal[2]};
   int depth = 1;
   double from = t_min;
   for (int crossing = 0; crossing < 32; ++crossing) {
-    geometry::RayHit hit = bvh.FirstHit(centroid, dir, from);
+    geometry::RayHit hit = bvh.FirstHit(start, dir, from);
     if (hit.triangle < 0) break;
     if (static_cast<std::size_t>(hit.triangle) != t)
       depth += Dot(AreaNormal(s, hit.triangle), dir) > 0 ? -1 : 1;

@@ -115,7 +115,7 @@ struct RefinementField {
   Box3 bounds;                        ///< of the surface
   std::vector<double> source_points;  ///< 3 * #S curvature source points
   std::vector<double>
-      sample_points;  ///< 3 * #K thickness samples (triangle centroids)
+      sample_points;  ///< 3 * #K thickness samples (sub-triangle centroids)
   /// #K inward-ray wall thickness at each sample: distance along -normal until
   /// the ray leaves the solid (crossings counted, so overlapping shells measure
   /// their union); +inf when it never does (open surface).
@@ -177,7 +177,8 @@ struct MarkResult {
 /// its own with the same result. Cells at level >= o.max_level are never marked.
 /// Deterministic. Cost: one box query per cell near the surface (hierarchically
 /// pruned), one winding number per cell next to a straddling one. `progress`
-/// is called about every 16k cells; when it returns false the result has
+/// is called once per level-0 slab while straddling cells are found and about
+/// every 16k cells of the thickness test; when it returns false the result has
 /// status kCancelled and no cells.
 MarkResult MarkCells(const RefinementField& field, const grid::Grid& grid,
                      const geometry::Bvh& bvh, const FieldOptions& o,

@@ -30,7 +30,7 @@ namespace hex::grid {
 
 /// One round of the loop, as measured before its refinement.
 struct RefineRound {
-  std::size_t cells = 0;    ///< leaves evaluated
+  std::size_t cells = 0;    ///< leaves of the grid (only new ones re-marked)
   std::size_t marked = 0;   ///< cells the criteria marked
   double ratio = 0;         ///< marked / cells
   std::size_t curvature = 0, thickness = 0, sizing = 0;  ///< per criterion
