@@ -193,8 +193,8 @@ bool CheckOptions(const FieldOptions& o, std::string* message) {
     *message = "curvature-angle must be in [0, 180] degrees";
   else if (o.min_layers < 1)
     *message = "min-layers must be >= 1";
-  else if (o.max_level < 0 || o.max_level > 12)
-    *message = "max-level must be in [0, 12]";
+  else if (o.max_level < 0 || o.max_level > kMaxLevel)
+    *message = "max-level must be in [0, " + std::to_string(kMaxLevel) + "]";
   else if (!(o.alpha >= 0 && o.alpha <= 1))
     *message = "alpha must be in [0, 1]";
   else if (!(o.max_cells >= 1))

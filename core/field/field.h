@@ -64,12 +64,15 @@
 
 namespace hex::field {
 
+/// Deepest 3-refinement level any field or grid accepts.
+constexpr int kMaxLevel = 12;
+
 struct FieldOptions {
   double curvature_angle_deg = 5;  ///< eps of the curvature criterion, degrees
   int min_layers = 3;       ///< thickness criterion (see the file comment)
   double alpha = 0.001;     ///< stop refining when marked / all < alpha
   double max_cells = 5e6;   ///< cell budget of the grid
-  int max_level = 2;        ///< deepest level; cells at it are never marked
+  int max_level = 2;        ///< deepest level (0..kMaxLevel); never marked
   std::string sizing_json;  ///< the --sizing file's text ("" = none)
   /// ChooseUniformLevel: also require zero thickness-marked cells (not only the
   /// paper's ratio < alpha), so that every straddling cell has an interior

@@ -304,9 +304,10 @@ AdaptiveGridResult RefineToField(const Grid& coarse, const field::RefinementFiel
                                  const geometry::Bvh& bvh, const field::FieldOptions& o,
                                  const FractionFn& progress) {
   AdaptiveGridResult r;
-  if (o.max_level < 0 || o.max_level > 12 || !(o.max_cells >= 1)) {
+  if (o.max_level < 0 || o.max_level > field::kMaxLevel || !(o.max_cells >= 1)) {
     r.status = Status::kInvalidOption;
-    r.message = "adaptive grid: max-level must be in [0, 12] and max-cells >= 1";
+    r.message = "adaptive grid: max-level must be in [0, " + std::to_string(field::kMaxLevel) +
+                "] and max-cells >= 1";
     return r;
   }
   const field::FieldOptions capped = CapLevel(coarse, o, &r.warnings);
