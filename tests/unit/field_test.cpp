@@ -718,12 +718,6 @@ TEST(Field, InvalidOptions) {
   EXPECT_EQ(BuildRefinementField(s, f, bvh, o).status, Status::kInvalidOption);
 }
 
-}  // namespace
-}  // namespace hex::field
-
-namespace hex::field {
-namespace {
-
 TEST(Field, ProgressIsReportedAndCancels) {
   Surface s = UvSphere(200, 100);  // 40k triangles: several thickness checkpoints
   features::Features f = features::IdentifyFeatures(s, {});

@@ -11,7 +11,6 @@
 #include <cstdio>
 #include <array>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "common/field_model.h"

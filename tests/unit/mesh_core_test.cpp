@@ -136,12 +136,6 @@ TEST(CoreMeshTest, CancelStopsTheStage) {
   EXPECT_EQ(r.mesh.HexCount(), 0u);
 }
 
-}  // namespace
-}  // namespace hex
-
-namespace hex {
-namespace {
-
 TEST(LeavesToHexMesh, SharesCoincidentCornersOfMixedLevels) {
   Box3 b;
   b.min = {0, 0, 0};
