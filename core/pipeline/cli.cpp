@@ -40,6 +40,15 @@ bool TakeValue(const std::vector<std::string>& args, std::size_t* i, std::string
   return true;
 }
 
+/** True when `path` names a mesh format; otherwise sets the error ("<what>
+ * must end in ..."). */
+bool HasMeshExtension(const std::string& what, const std::string& path, std::string* error) {
+  io::MeshFormat f;
+  if (io::FormatFromPath(path, &f)) return true;
+  *error = what + " must end in .vtk, .vtu, .mesh, .msh or .inp";
+  return false;
+}
+
 /** Handles one "--flag [value]"; false with *error. */
 bool ParseFlag(const std::vector<std::string>& args, std::size_t* i, CliArgs* c,
                std::string* error) {
@@ -60,10 +69,7 @@ bool ParseFlag(const std::vector<std::string>& args, std::size_t* i, CliArgs* c,
   if (name == "dump-features") return c->dump_features = value, true;
   if (name == "dump-field") return c->dump_field = value, true;
   if (name == "dump-grid") {
-    io::MeshFormat f;
-    if (!io::FormatFromPath(value, &f))
-      return *error = "--dump-grid '" + value + "' must end in .vtk, .vtu, .mesh, .msh or .inp",
-             false;
+    if (!HasMeshExtension("--dump-grid '" + value + "'", value, error)) return false;
     return c->dump_grid = value, true;
   }
   if (name == "sizing") return c->sizing_path = value, true;
@@ -91,11 +97,8 @@ bool ParseArgs(const std::vector<std::string>& args, CliArgs* c, std::string* er
   }
   if (c->help) return true;
   if (c->input.empty()) return *error = "no input STL file given (see --help)", false;
-  io::MeshFormat f;
   if (c->output.empty()) return *error = "no output file given: use -o OUTPUT.vtk", false;
-  if (!io::FormatFromPath(c->output, &f))
-    return *error = "output '" + c->output + "' must end in .vtk, .vtu, .mesh, .msh or .inp", false;
-  return true;
+  return HasMeshExtension("output '" + c->output + "'", c->output, error);
 }
 
 double Seconds() {
