@@ -104,6 +104,9 @@ struct HexMesh {
   std::vector<uint8_t> level;      ///< #H refinement level (0 = coarsest cell size)
   std::vector<uint8_t> origin;     ///< #H HexOrigin
   std::vector<float> quality;      ///< #H scaled Jacobian (Verdict definition); may be empty
+  /// #H 3-refinement template of the grid leaf the hex comes from (mesh::TemplateKind:
+  /// 0 zero, 1 node, 2 edge, 3 face); may be empty (then every hex is a plain cell).
+  std::vector<uint8_t> templ;
   std::size_t NodeCount() const { return positions.size() / 3; }
   std::size_t HexCount() const { return hexes.size() / 8; }
 };

@@ -280,6 +280,10 @@ Grid RefineCells(const Grid& g, const std::vector<uint32_t>& cells) {
   return out;
 }
 
+std::size_t RefineAndBalance(Grid* g, const std::vector<uint32_t>& cells) {
+  return RefineBalanced(g, cells, nullptr);
+}
+
 std::size_t BalanceGrid(Grid* g) {
   std::vector<uint32_t> work(g->cells.size());
   for (std::size_t n = 0; n < work.size(); ++n) work[n] = static_cast<uint32_t>(n);

@@ -60,6 +60,11 @@ AdaptiveGridResult RefineToField(const Grid& coarse, const field::RefinementFiel
 /// deterministic.
 Grid RefineCells(const Grid& g, const std::vector<uint32_t>& cells);
 
+/// Replaces the leaves `cells` (ascending, unique) of the balanced grid *g by their
+/// children and balances again, checking only the new leaves. Returns the number of leaves
+/// the balancing refined.
+std::size_t RefineAndBalance(Grid* g, const std::vector<uint32_t>& cells);
+
 /// Refines leaves of `g` until every two leaves sharing a corner (or more) differ by at
 /// most one level. Returns the number of leaves refined. Only ever refines (never
 /// coarsens), so every cell that was at least at level L stays so.

@@ -130,13 +130,14 @@ void AppendVtkByteScalars(const char* name, const std::vector<uint8_t>& v,
 /** VTK legacy CELL_DATA section, omitting arrays that are absent. */
 void AppendVtkCellData(const HexMesh& mesh, std::string* out) {
   const bool lv = HasField(mesh, mesh.level), og = HasField(mesh, mesh.origin);
-  const bool q = HasField(mesh, mesh.quality);
-  if (!lv && !og && !q) return;
+  const bool q = HasField(mesh, mesh.quality), tp = HasField(mesh, mesh.templ);
+  if (!lv && !og && !q && !tp) return;
   out->append("CELL_DATA ");
   AppendUint(out, mesh.HexCount());
   out->push_back('\n');
   if (lv) AppendVtkByteScalars("level", mesh.level, out);
   if (og) AppendVtkByteScalars("origin", mesh.origin, out);
+  if (tp) AppendVtkByteScalars("template", mesh.templ, out);
   if (q) {
     out->append("SCALARS scaled_jacobian float 1\nLOOKUP_TABLE default\n");
     AppendFloatColumn(mesh.quality, out);
@@ -184,10 +185,15 @@ void AppendVtuCells(const HexMesh& mesh, std::string* out) {
 /** VTU <CellData>, omitting arrays that are absent. */
 void AppendVtuCellData(const HexMesh& mesh, std::string* out) {
   const bool lv = HasField(mesh, mesh.level), og = HasField(mesh, mesh.origin);
-  const bool q = HasField(mesh, mesh.quality);
-  if (!lv && !og && !q) return;
+  const bool q = HasField(mesh, mesh.quality), tp = HasField(mesh, mesh.templ);
+  if (!lv && !og && !q && !tp) return;
   out->append(lv ? "      <CellData Scalars=\"level\">\n"
                  : "      <CellData>\n");
+  if (tp) {
+    OpenVtuArray("UInt8", "template", 1, out);
+    AppendByteColumn(mesh.templ, out);
+    CloseVtuArray(out);
+  }
   if (lv) {
     OpenVtuArray("Int32", "level", 1, out);
     AppendByteColumn(mesh.level, out);
@@ -453,6 +459,8 @@ std::string WriteGmsh(const HexMesh& mesh) {
     AppendGmshByteData(mesh, "level", mesh.level, &out);
   if (HasField(mesh, mesh.origin))
     AppendGmshByteData(mesh, "origin", mesh.origin, &out);
+  if (HasField(mesh, mesh.templ))
+    AppendGmshByteData(mesh, "template", mesh.templ, &out);
   if (HasField(mesh, mesh.quality)) AppendGmshQualityData(mesh, &out);
   return out;
 }

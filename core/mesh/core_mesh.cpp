@@ -1,335 +1,358 @@
+// The jagged core mesh on any conforming hex mesh of the grid (see core_mesh.h).
 #include "core/mesh/core_mesh.h"
 
 #include <algorithm>
-#include <cmath>
 #include <array>
-#include <deque>
+#include <cmath>
 
+#include "core/mesh/conforming.h"
 #include "core/mesh/hex_topology.h"
 
 namespace hex::mesh {
 namespace {
 
-/** Distance to the surface, relative to the cell edge, below which a grid point counts as
- *  on the surface. */
+using geometry::Vec3;
+
+/** Distance to the surface, relative to the cell size, below which a point counts as on
+ *  the surface. */
 constexpr double kOnSurface = 1e-6;
 
-/** A uniform lattice of n[0] x n[1] x n[2] cells of edge h from origin. */
-struct Lattice {
-  std::array<int64_t, 3> n{};
-  std::array<double, 3> origin{};
-  double h = 1;
-  int level = 0;
-  int64_t CellCount() const { return n[0] * n[1] * n[2]; }
-  int64_t NodeCount() const { return (n[0] + 1) * (n[1] + 1) * (n[2] + 1); }
-  int64_t Cell(int64_t i, int64_t j, int64_t k) const { return i + n[0] * (j + n[1] * k); }
-  int64_t Node(int64_t i, int64_t j, int64_t k) const {
-    return i + (n[0] + 1) * (j + (n[1] + 1) * k);
-  }
-  geometry::Vec3 NodePoint(int64_t i, int64_t j, int64_t k) const {
-    return {origin[0] + i * h, origin[1] + j * h, origin[2] + k * h};
-  }
-};
-
-/** Uniform lattice of a grid whose leaves all have one level and fill the box. */
-bool UniformLattice(const grid::Grid& g, Lattice* lat, std::string* message) {
-  if (g.cells.empty()) {
-    *message = "the grid has no cells";
-    return false;
-  }
-  int level = g.cells.front().level;
-  for (const grid::GridCell& c : g.cells) {
-    if (c.level != level) {
-      *message =
-          "mixed-level (adaptive) grids need the 3-refinement transition templates, which "
-          "this build does not have yet";
-      return false;
-    }
-  }
-  int64_t f = 1;
-  for (int l = 0; l < level; ++l) f *= 3;
-  for (int a = 0; a < 3; ++a) lat->n[a] = g.dims[a] * f;
-  if (static_cast<int64_t>(g.cells.size()) != lat->CellCount()) {
-    *message = "uniform grid does not fill its box";
-    return false;
-  }
-  lat->origin = g.origin;
-  lat->h = g.CellSize(level);
-  lat->level = level;
-  return true;
+Vec3 Node(const HexMesh& m, uint32_t v) {
+  return {m.positions[3 * v], m.positions[3 * v + 1], m.positions[3 * v + 2]};
 }
 
-/** Lattice node ids of the 8 corners of cell (i,j,k), VTK order. */
-std::array<int64_t, 8> CellNodes(const Lattice& lat, int64_t i, int64_t j, int64_t k) {
-  std::array<int64_t, 8> v;
-  for (int c = 0; c < 8; ++c)
-    v[c] = lat.Node(i + kHexCorner[c][0], j + kHexCorner[c][1], k + kHexCorner[c][2]);
-  return v;
-}
-
-/** Hex mesh of the cells with keep[c] != 0, nodes renumbered in first-use order. */
-HexMesh CellsToMesh(const Lattice& lat, const std::vector<uint8_t>& keep, HexOrigin origin) {
-  HexMesh m;
-  std::vector<int64_t> new_id(static_cast<std::size_t>(lat.NodeCount()), -1);
-  std::vector<std::array<int64_t, 3>> node_ijk;
-  for (int64_t k = 0; k < lat.n[2]; ++k)
-    for (int64_t j = 0; j < lat.n[1]; ++j)
-      for (int64_t i = 0; i < lat.n[0]; ++i) {
-        if (!keep[lat.Cell(i, j, k)]) continue;
-        for (int c = 0; c < 8; ++c) {
-          int64_t ii = i + kHexCorner[c][0], jj = j + kHexCorner[c][1],
-                  kk = k + kHexCorner[c][2];
-          int64_t& id = new_id[lat.Node(ii, jj, kk)];
-          if (id < 0) {
-            id = static_cast<int64_t>(node_ijk.size());
-            node_ijk.push_back({ii, jj, kk});
-          }
-          m.hexes.push_back(static_cast<uint32_t>(id));
-        }
-      }
-  m.positions.reserve(node_ijk.size() * 3);
-  for (const auto& p : node_ijk) {
-    geometry::Vec3 x = lat.NodePoint(p[0], p[1], p[2]);
-    m.positions.insert(m.positions.end(), x.begin(), x.end());
+Box3 HexBox(const HexMesh& m, std::size_t h) {
+  Box3 b;
+  for (int c = 0; c < 8; ++c) {
+    Vec3 p = Node(m, m.hexes[8 * h + c]);
+    for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], p[a]), b.max[a] = std::max(b.max[a], p[a]);
   }
-  m.level.assign(m.HexCount(), static_cast<uint8_t>(lat.level));
-  m.origin.assign(m.HexCount(), static_cast<uint8_t>(origin));
-  return m;
+  return b;
 }
 
-/** ok[mask]: in a 2x2x2 block (bit = dx + 2dy + 4dz), both the kept and the empty cells
- *  are face-connected, i.e. the boundary surface is a 2-manifold at the shared vertex. */
-std::array<bool, 256> ManifoldVertexTable() {
-  std::array<bool, 256> ok{};
-  auto connected = [](int set) {
-    if (set == 0) return true;
-    int seen = set & -set, grow = seen;
-    while (grow) {
-      int next = 0;
-      for (int b = 0; b < 8; ++b) {
-        if (!(grow >> b & 1)) continue;
-        for (int bit : {1, 2, 4}) {
-          int nb = b ^ bit;
-          if ((set >> nb & 1) && !(seen >> nb & 1)) next |= 1 << nb;
-        }
-      }
-      seen |= next;
-      grow = next;
-    }
-    return seen == set;
-  };
-  for (int m = 0; m < 256; ++m) ok[m] = connected(m) && connected(~m & 255);
-  return ok;
-}
-
-/** Removes kept cells until every lattice vertex is manifold; returns how many. */
-std::size_t MakeManifold(const Lattice& lat, std::vector<uint8_t>* keep) {
-  static const std::array<bool, 256> kOk = ManifoldVertexTable();
-  auto kept = [&](int64_t i, int64_t j, int64_t k) {
-    if (i < 0 || j < 0 || k < 0 || i >= lat.n[0] || j >= lat.n[1] || k >= lat.n[2])
-      return false;
-    return (*keep)[lat.Cell(i, j, k)] != 0;
-  };
-  auto mask_at = [&](int64_t i, int64_t j, int64_t k) {  // vertex (i,j,k)
-    int m = 0;
-    for (int b = 0; b < 8; ++b)
-      if (kept(i - 1 + (b & 1), j - 1 + (b >> 1 & 1), k - 1 + (b >> 2 & 1))) m |= 1 << b;
-    return m;
-  };
-  auto face_neighbors = [&](int64_t i, int64_t j, int64_t k) {
-    return kept(i - 1, j, k) + kept(i + 1, j, k) + kept(i, j - 1, k) + kept(i, j + 1, k) +
-           kept(i, j, k - 1) + kept(i, j, k + 1);
-  };
-  std::deque<std::array<int64_t, 3>> work;
-  for (int64_t k = 0; k <= lat.n[2]; ++k)
-    for (int64_t j = 0; j <= lat.n[1]; ++j)
-      for (int64_t i = 0; i <= lat.n[0]; ++i)
-        if (!kOk[mask_at(i, j, k)]) work.push_back({i, j, k});
-  std::size_t removed = 0;
-  while (!work.empty()) {
-    auto [i, j, k] = work.front();
-    work.pop_front();
-    int m = mask_at(i, j, k);
-    if (kOk[m]) continue;
-    // Remove the loosest kept cell of the block (fewest kept face neighbours).
-    int best = -1, best_n = 7;
-    for (int b = 0; b < 8; ++b) {
-      if (!(m >> b & 1)) continue;
-      int n = face_neighbors(i - 1 + (b & 1), j - 1 + (b >> 1 & 1), k - 1 + (b >> 2 & 1));
-      if (n < best_n) best = b, best_n = n;
-    }
-    int64_t ci = i - 1 + (best & 1), cj = j - 1 + (best >> 1 & 1), ck = k - 1 + (best >> 2 & 1);
-    (*keep)[lat.Cell(ci, cj, ck)] = 0;
-    ++removed;
-    for (int c = 0; c < 8; ++c)
-      work.push_back({ci + kHexCorner[c][0], cj + kHexCorner[c][1], ck + kHexCorner[c][2]});
-  }
-  return removed;
-}
-
-/** near[c] = 1 when cell c (closed box) overlaps a triangle: candidates from the triangles'
- *  bounding boxes, confirmed by the exact box-triangle test. */
-std::vector<uint8_t> NearSurfaceCells(const Lattice& lat, const Surface& s,
-                                      const geometry::Bvh& bvh) {
-  std::vector<uint8_t> near(static_cast<std::size_t>(lat.CellCount()), 0);
-  for (std::size_t t = 0; t < s.TriangleCount(); ++t) {
-    std::array<int64_t, 3> lo, hi;
-    for (int a = 0; a < 3; ++a) {
-      double mn = 1e300, mx = -1e300;
-      for (int c = 0; c < 3; ++c) {
-        double x = s.positions[3 * s.triangles[3 * t + c] + a];
-        mn = std::min(mn, x), mx = std::max(mx, x);
-      }
-      // Closed boxes: a triangle on a cell face touches the cells on both sides.
-      double eps = 1e-9 * lat.h;
-      lo[a] = std::clamp<int64_t>(static_cast<int64_t>(std::floor((mn - eps - lat.origin[a]) / lat.h)), 0, lat.n[a] - 1);
-      hi[a] = std::clamp<int64_t>(static_cast<int64_t>(std::floor((mx + eps - lat.origin[a]) / lat.h)), 0, lat.n[a] - 1);
-    }
-    for (int64_t k = lo[2]; k <= hi[2]; ++k)
-      for (int64_t j = lo[1]; j <= hi[1]; ++j)
-        for (int64_t i = lo[0]; i <= hi[0]; ++i) near[lat.Cell(i, j, k)] = 1;
-  }
-  for (int64_t k = 0; k < lat.n[2]; ++k)
-    for (int64_t j = 0; j < lat.n[1]; ++j)
-      for (int64_t i = 0; i < lat.n[0]; ++i) {
-        uint8_t& c = near[lat.Cell(i, j, k)];
-        if (!c) continue;
-        Box3 b;
-        geometry::Vec3 p = lat.NodePoint(i, j, k);
-        for (int a = 0; a < 3; ++a) b.min[a] = p[a], b.max[a] = p[a] + lat.h;
-        c = bvh.BoxOverlapsAny(b) ? 1 : 0;
-      }
-  return near;
-}
-
-/** Marks the nodes of near cells (2 = "evaluate this node itself"). */
-std::vector<uint8_t> NearNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell) {
-  std::vector<uint8_t> near(static_cast<std::size_t>(lat.NodeCount()), 0);
-  for (int64_t k = 0; k < lat.n[2]; ++k)
-    for (int64_t j = 0; j < lat.n[1]; ++j)
-      for (int64_t i = 0; i < lat.n[0]; ++i)
-        if (near_cell[lat.Cell(i, j, k)])
-          for (int64_t v : CellNodes(lat, i, j, k)) near[v] = 1;
-  return near;
-}
-
-/** Gives every node of the far region containing `seed` the status `in` (edges between
- *  far nodes cross no surface: every cell around them is surface-free). */
-void FloodFar(const Lattice& lat, int64_t seed, uint8_t in, const std::vector<uint8_t>& near,
-              std::vector<uint8_t>* status) {
-  std::vector<int64_t> stack = {seed};
-  (*status)[seed] = in;
-  const int64_t sx = 1, sy = lat.n[0] + 1, sz = (lat.n[0] + 1) * (lat.n[1] + 1);
-  while (!stack.empty()) {
-    int64_t v = stack.back();
-    stack.pop_back();
-    int64_t i = v % sy, j = (v / sy) % (lat.n[1] + 1), k = v / sz;
-    const int64_t steps[6] = {-sx, sx, -sy, sy, -sz, sz};
-    const bool ok[6] = {i > 0, i < lat.n[0], j > 0, j < lat.n[1], k > 0, k < lat.n[2]};
-    for (int d = 0; d < 6; ++d) {
-      int64_t w = v + steps[d];
-      if (!ok[d] || near[w] || (*status)[w] != 255) continue;
-      (*status)[w] = in;
-      stack.push_back(w);
-    }
-  }
+double BoxSize(const Box3& b) {
+  return std::max({b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]});
 }
 
 /** Strictly inside: winding number >= 0.5 and farther than `tol` from the surface. A
  *  point on the surface (a model face lying on a grid plane) counts as outside, so the
  *  answer does not hang on the last bit of a winding number of 0.5, which can differ
  *  between math libraries (native glibc vs WebAssembly musl atan2). */
-bool StrictlyInside(const geometry::Bvh& bvh, const geometry::Vec3& p, double tol) {
+bool StrictlyInside(const geometry::Bvh& bvh, const Vec3& p, double tol) {
   if (!bvh.Inside(p)) return false;
   return bvh.Closest(p, tol * tol).triangle < 0;
 }
 
-/** Inside flag per lattice node: near nodes by their own winding number, far regions by
- *  one evaluation each. False when cancelled. */
-bool ClassifyNodes(const Lattice& lat, const std::vector<uint8_t>& near_cell,
-                   const geometry::Bvh& bvh, const FractionFn& progress,
-                   std::vector<uint8_t>* inside) {
-  std::vector<uint8_t> near = NearNodes(lat, near_cell);
-  inside->assign(static_cast<std::size_t>(lat.NodeCount()), 255);
-  for (int64_t k = 0; k <= lat.n[2]; ++k) {
-    if (progress && !progress(0.8 * k / double(lat.n[2] + 1))) return false;
-    for (int64_t j = 0; j <= lat.n[1]; ++j)
-      for (int64_t i = 0; i <= lat.n[0]; ++i) {
-        int64_t v = lat.Node(i, j, k);
-        if ((*inside)[v] != 255) continue;
-        geometry::Vec3 x = lat.NodePoint(i, j, k);
-        uint8_t in = (near[v] ? StrictlyInside(bvh, x, kOnSurface * lat.h) : bvh.Inside(x)) ? 1 : 0;
-        if (near[v]) {
-          (*inside)[v] = in;
-        } else {
-          FloodFar(lat, v, in, near, inside);
+/** Compressed node -> hex incidence. */
+struct Incidence {
+  std::vector<uint32_t> offset, hexes;
+  Incidence(const HexMesh& m) : offset(m.NodeCount() + 1, 0) {
+    for (uint32_t v : m.hexes) ++offset[v + 1];
+    for (std::size_t i = 1; i < offset.size(); ++i) offset[i] += offset[i - 1];
+    hexes.resize(m.hexes.size());
+    std::vector<uint32_t> at(offset.begin(), offset.end() - 1);
+    for (std::size_t i = 0; i < m.hexes.size(); ++i) hexes[at[m.hexes[i]]++] = static_cast<uint32_t>(i / 8);
+  }
+};
+
+/** Inside flag per node: nodes of near cells by their own winding number, the nodes of
+ *  each connected region of far cells (no surface in their closed boxes, so one status)
+ *  by one evaluation. False when cancelled. */
+bool ClassifyNodes(const HexMesh& m, const std::vector<uint8_t>& near, const std::vector<double>& size,
+                   const geometry::Bvh& bvh, const FractionFn& progress, std::vector<uint8_t>* in) {
+  const std::size_t nh = m.HexCount(), nn = m.NodeCount();
+  std::vector<double> node_size(nn, 0);
+  std::vector<uint8_t> near_node(nn, 0);
+  for (std::size_t h = 0; h < nh; ++h)
+    for (int c = 0; c < 8; ++c) {
+      uint32_t v = m.hexes[8 * h + c];
+      node_size[v] = std::max(node_size[v], size[h]);
+      near_node[v] |= near[h];
+    }
+  in->assign(nn, 255);
+  for (uint32_t v = 0; v < nn; ++v) {
+    if (progress && (v & 0xffff) == 0 && !progress(0.1 + 0.4 * v / double(nn))) return false;
+    if (near_node[v]) (*in)[v] = StrictlyInside(bvh, Node(m, v), kOnSurface * node_size[v]) ? 1 : 0;
+  }
+  Incidence inc(m);
+  std::vector<uint8_t> seen(nh, 0);
+  std::vector<uint32_t> stack;
+  for (std::size_t h0 = 0; h0 < nh; ++h0) {
+    if (near[h0] || seen[h0]) continue;
+    uint32_t v0 = m.hexes[8 * h0];
+    uint8_t status = (*in)[v0] != 255 ? (*in)[v0] : (bvh.Inside(Node(m, v0)) ? 1 : 0);
+    seen[h0] = 1;
+    stack.assign(1, static_cast<uint32_t>(h0));
+    while (!stack.empty()) {
+      uint32_t h = stack.back();
+      stack.pop_back();
+      for (int c = 0; c < 8; ++c) {
+        uint32_t v = m.hexes[8 * h + c];
+        if ((*in)[v] == 255) (*in)[v] = status;
+        if (near_node[v]) continue;  // the region goes on only through far nodes
+        for (uint32_t i = inc.offset[v]; i < inc.offset[v + 1]; ++i) {
+          uint32_t g = inc.hexes[i];
+          if (!near[g] && !seen[g]) seen[g] = 1, stack.push_back(g);
         }
       }
+    }
   }
   return true;
 }
 
-}  // namespace
-
-GridMeshResult GridToHexMesh(const grid::Grid& grid) {
-  GridMeshResult r;
-  Lattice lat;
-  if (!UniformLattice(grid, &lat, &r.message)) {
-    r.status = Status::kNotImplemented;
-    return r;
-  }
-  std::vector<uint8_t> all(static_cast<std::size_t>(lat.CellCount()), 1);
-  r.mesh = CellsToMesh(lat, all, HexOrigin::kGrid);
-  return r;
+/** Neighbour across each face (6 per hex), -1 on the mesh boundary. */
+std::vector<int64_t> FaceNeighbors(const HexMesh& m) {
+  struct Face {
+    std::array<uint32_t, 4> key;
+    uint32_t id;
+    bool operator<(const Face& o) const { return key != o.key ? key < o.key : id < o.id; }
+  };
+  const std::size_t nh = m.HexCount();
+  std::vector<Face> faces(6 * nh);
+  for (std::size_t h = 0; h < nh; ++h)
+    for (int f = 0; f < 6; ++f) {
+      Face& x = faces[6 * h + f];
+      for (int c = 0; c < 4; ++c) x.key[c] = m.hexes[8 * h + kHexFaces[f][c]];
+      std::sort(x.key.begin(), x.key.end());
+      x.id = static_cast<uint32_t>(6 * h + f);
+    }
+  std::sort(faces.begin(), faces.end());
+  std::vector<int64_t> nb(6 * nh, -1);
+  for (std::size_t a = 0; a + 1 < faces.size(); ++a)
+    if (faces[a].key == faces[a + 1].key) {
+      nb[faces[a].id] = faces[a + 1].id / 6;
+      nb[faces[a + 1].id] = faces[a].id / 6;
+    }
+  return nb;
 }
 
-CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geometry::Bvh& bvh,
-                       const FractionFn& progress) {
-  CoreResult r;
-  Lattice lat;
-  if (!UniformLattice(grid, &lat, &r.message)) {
-    r.status = Status::kNotImplemented;
-    return r;
+/** Boundary quads of the kept cells: (hex, face) pairs. */
+std::vector<uint32_t> KeptBoundary(const std::vector<int64_t>& nb, const std::vector<uint8_t>& keep) {
+  std::vector<uint32_t> out;
+  for (std::size_t id = 0; id < nb.size(); ++id)
+    if (keep[id / 6] && (nb[id] < 0 || !keep[nb[id]])) out.push_back(static_cast<uint32_t>(id));
+  return out;
+}
+
+/** Nodes where the kept cells' boundary is not a 2-manifold: an edge not in exactly two
+ *  boundary quads, or a vertex whose boundary quads form more than one fan. */
+std::vector<uint32_t> NonManifoldNodes(const HexMesh& m, const std::vector<uint32_t>& bfaces) {
+  const std::size_t nq = bfaces.size();
+  auto corner = [&](std::size_t q, int k) { return m.hexes[8 * (bfaces[q] / 6) + kHexFaces[bfaces[q] % 6][k]]; };
+  struct Edge {
+    uint32_t a, b, q;
+    bool operator<(const Edge& o) const { return a != o.a ? a < o.a : (b != o.b ? b < o.b : q < o.q); }
+  };
+  std::vector<Edge> edges;
+  edges.reserve(4 * nq);
+  for (std::size_t q = 0; q < nq; ++q)
+    for (int k = 0; k < 4; ++k) {
+      uint32_t a = corner(q, k), b = corner(q, (k + 1) % 4);
+      edges.push_back({std::min(a, b), std::max(a, b), static_cast<uint32_t>(q)});
+    }
+  std::sort(edges.begin(), edges.end());
+  // Union-find over (quad, corner) incidences: two quads sharing a manifold edge join at
+  // both of its ends; a vertex is manifold when its incidences form one set.
+  std::vector<uint32_t> parent(4 * nq);
+  for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<uint32_t>(i);
+  auto find = [&](uint32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  auto slot = [&](uint32_t q, uint32_t v) {
+    for (int k = 0; k < 4; ++k)
+      if (corner(q, k) == v) return 4 * q + k;
+    return 4 * q;
+  };
+  std::vector<uint32_t> bad;
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i;
+    while (j < edges.size() && edges[j].a == edges[i].a && edges[j].b == edges[i].b) ++j;
+    if (j - i != 2) {
+      bad.push_back(edges[i].a);
+      bad.push_back(edges[i].b);
+    } else {
+      for (uint32_t v : {edges[i].a, edges[i].b}) {
+        uint32_t x = find(slot(edges[i].q, v)), y = find(slot(edges[i + 1].q, v));
+        if (x != y) parent[std::max(x, y)] = std::min(x, y);
+      }
+    }
+    i = j;
   }
-  std::vector<uint8_t> near_cell = NearSurfaceCells(lat, surface, bvh);
+  std::vector<std::pair<uint32_t, uint32_t>> roots;  // (vertex, root)
+  roots.reserve(4 * nq);
+  for (std::size_t q = 0; q < nq; ++q)
+    for (int k = 0; k < 4; ++k) roots.push_back({corner(q, k), find(static_cast<uint32_t>(4 * q + k))});
+  std::sort(roots.begin(), roots.end());
+  roots.erase(std::unique(roots.begin(), roots.end()), roots.end());
+  for (std::size_t i = 0; i + 1 < roots.size(); ++i)
+    if (roots[i].first == roots[i + 1].first) bad.push_back(roots[i].first);
+  std::sort(bad.begin(), bad.end());
+  bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
+  return bad;
+}
+
+/** Removes kept cells until the kept boundary is a closed 2-manifold; returns how many.
+ *  At each bad node the kept cell with the fewest kept face neighbours goes. */
+std::size_t MakeManifold(const HexMesh& m, const std::vector<int64_t>& nb, std::vector<uint8_t>* keep) {
+  Incidence inc(m);
+  std::size_t removed = 0;
+  for (;;) {
+    std::vector<uint32_t> bad = NonManifoldNodes(m, KeptBoundary(nb, *keep));
+    if (bad.empty()) return removed;
+    std::vector<uint32_t> drop;
+    for (uint32_t v : bad) {
+      int64_t best = -1;
+      int best_n = 7;
+      for (uint32_t i = inc.offset[v]; i < inc.offset[v + 1]; ++i) {
+        uint32_t h = inc.hexes[i];
+        if (!(*keep)[h]) continue;
+        int n = 0;
+        for (int f = 0; f < 6; ++f) n += nb[6 * h + f] >= 0 && (*keep)[nb[6 * h + f]];
+        if (n < best_n) best = h, best_n = n;
+      }
+      if (best >= 0) drop.push_back(static_cast<uint32_t>(best));
+    }
+    for (uint32_t h : drop) removed += (*keep)[h], (*keep)[h] = 0;
+  }
+}
+
+/** The kept cells as a mesh, origin kCore, nodes renumbered in first-use order. */
+HexMesh KeptMesh(const HexMesh& g, const std::vector<uint8_t>& keep) {
+  HexMesh m;
+  std::vector<int64_t> id(g.NodeCount(), -1);
+  for (std::size_t h = 0; h < g.HexCount(); ++h) {
+    if (!keep[h]) continue;
+    for (int c = 0; c < 8; ++c) {
+      uint32_t v = g.hexes[8 * h + c];
+      if (id[v] < 0) {
+        id[v] = static_cast<int64_t>(m.positions.size() / 3);
+        for (int a = 0; a < 3; ++a) m.positions.push_back(g.positions[3 * v + a]);
+      }
+      m.hexes.push_back(static_cast<uint32_t>(id[v]));
+    }
+    m.level.push_back(h < g.level.size() ? g.level[h] : 0);
+    if (!g.templ.empty()) m.templ.push_back(g.templ[h]);
+    m.origin.push_back(static_cast<uint8_t>(HexOrigin::kCore));
+  }
+  return m;
+}
+
+/** Inside cells: 8 inside corners and, for cells near the surface, an inside centroid. */
+std::vector<uint8_t> InsideCells(const HexMesh& g, const std::vector<uint8_t>& node_in,
+                                 const std::vector<uint8_t>& near, const std::vector<double>& size,
+                                 const geometry::Bvh& bvh) {
+  std::vector<uint8_t> keep(g.HexCount(), 0);
+  for (std::size_t h = 0; h < g.HexCount(); ++h) {
+    bool all_in = true;
+    for (int c = 0; c < 8; ++c) all_in &= node_in[g.hexes[8 * h + c]] == 1;
+    if (!all_in) continue;
+    if (!near[h]) {
+      keep[h] = 1;
+      continue;
+    }
+    Vec3 ctr{0, 0, 0};
+    for (int c = 0; c < 8; ++c) {
+      Vec3 p = Node(g, g.hexes[8 * h + c]);
+      for (int a = 0; a < 3; ++a) ctr[a] += p[a] / 8;
+    }
+    keep[h] = StrictlyInside(bvh, ctr, kOnSurface * size[h]) ? 1 : 0;
+  }
+  return keep;
+}
+
+/** Removes kept cells with a node closer to the surface than margin x the cell size. */
+std::size_t ApplyMargin(const HexMesh& g, const std::vector<double>& size, double margin,
+                        const geometry::Bvh& bvh, std::vector<uint8_t>* keep) {
+  if (margin <= 0) return 0;
+  std::vector<double> reach(g.NodeCount(), 0);  // largest margin distance asked at a node
+  for (std::size_t h = 0; h < g.HexCount(); ++h)
+    if ((*keep)[h])
+      for (int c = 0; c < 8; ++c) {
+        double& r = reach[g.hexes[8 * h + c]];
+        r = std::max(r, margin * size[h]);
+      }
+  std::vector<double> dist(g.NodeCount(), 1e300);
+  for (uint32_t v = 0; v < g.NodeCount(); ++v) {
+    if (reach[v] <= 0) continue;
+    geometry::ClosestHit hit = bvh.Closest(Node(g, v), reach[v] * reach[v]);
+    if (hit.triangle >= 0) dist[v] = std::sqrt(hit.distance2);
+  }
+  std::size_t removed = 0;
+  for (std::size_t h = 0; h < g.HexCount(); ++h) {
+    if (!(*keep)[h]) continue;
+    for (int c = 0; c < 8; ++c)
+      if (dist[g.hexes[8 * h + c]] < margin * size[h]) {
+        (*keep)[h] = 0;
+        ++removed;
+        break;
+      }
+  }
+  return removed;
+}
+
+}  // namespace
+
+CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geometry::Bvh& bvh,
+                       const CoreOptions& options, const FractionFn& progress) {
+  (void)surface;
+  CoreResult r;
+  const std::size_t nh = grid.HexCount();
+  std::vector<uint8_t> near(nh, 0);
+  std::vector<double> size(nh, 0);
+  for (std::size_t h = 0; h < nh; ++h) {
+    if (progress && (h & 0xffff) == 0 && !progress(0.1 * h / double(nh + 1))) {
+      r.status = Status::kCancelled;
+      r.message = "cancelled while finding the cells near the surface";
+      return r;
+    }
+    Box3 b = HexBox(grid, h);
+    size[h] = BoxSize(b);
+    near[h] = bvh.BoxOverlapsAny(b) ? 1 : 0;
+  }
   std::vector<uint8_t> node_in;
-  if (!ClassifyNodes(lat, near_cell, bvh, progress, &node_in)) {
+  if (!ClassifyNodes(grid, near, size, bvh, progress, &node_in)) {
     r.status = Status::kCancelled;
     r.message = "cancelled while classifying grid nodes";
     return r;
   }
-  std::vector<uint8_t> keep(static_cast<std::size_t>(lat.CellCount()), 0);
-  for (int64_t k = 0; k < lat.n[2]; ++k)
-    for (int64_t j = 0; j < lat.n[1]; ++j)
-      for (int64_t i = 0; i < lat.n[0]; ++i) {
-        bool all_in = true;
-        for (int64_t v : CellNodes(lat, i, j, k)) all_in &= node_in[v] != 0;
-        if (!all_in) continue;
-        geometry::Vec3 c = lat.NodePoint(i, j, k);
-        for (double& x : c) x += 0.5 * lat.h;
-        if (!near_cell[lat.Cell(i, j, k)] || StrictlyInside(bvh, c, kOnSurface * lat.h))
-          keep[lat.Cell(i, j, k)] = 1;
-      }
-  if (progress && !progress(0.9)) {
+  std::vector<uint8_t> keep = InsideCells(grid, node_in, near, size, bvh);
+  if (progress && !progress(0.7)) {
     r.status = Status::kCancelled;
     r.message = "cancelled while selecting core cells";
     return r;
   }
   r.inside_cells = static_cast<std::size_t>(std::count(keep.begin(), keep.end(), 1));
-  r.removed_for_manifold = MakeManifold(lat, &keep);
-  if (r.removed_for_manifold > 0) {
+  r.removed_for_margin = ApplyMargin(grid, size, options.margin, bvh, &keep);
+  r.removed_for_manifold = MakeManifold(grid, FaceNeighbors(grid), &keep);
+  if (r.removed_for_manifold > 0)
     r.warnings.push_back({"core_manifold_cleanup",
                           std::to_string(r.removed_for_manifold) + " of " +
                               std::to_string(r.inside_cells) +
                               " inside cells removed so the core boundary is a 2-manifold"});
-  }
-  r.mesh = CellsToMesh(lat, keep, HexOrigin::kCore);
+  r.mesh = KeptMesh(grid, keep);
   if (r.mesh.HexCount() == 0) {
     r.status = Status::kEmptyInput;
-    r.message = "no grid cell lies inside the solid: the grid is too coarse for this model "
-                "(lower --size or raise --max-level)";
+    r.message = r.inside_cells > 0
+                    ? "every inside grid cell lies closer to the surface than --core-margin "
+                      "allows: the grid is too coarse for this model (lower --size or raise "
+                      "--max-level)"
+                    : "no grid cell lies inside the solid: the grid is too coarse for this "
+                      "model (lower --size or raise --max-level)";
   }
   return r;
+}
+
+CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geometry::Bvh& bvh,
+                       const CoreOptions& options, const FractionFn& progress) {
+  ConformingResult c = BuildConformingGrid(grid);
+  if (c.status != Status::kOk) {
+    CoreResult r;
+    r.status = c.status;
+    r.message = c.message;
+    return r;
+  }
+  return ExtractCore(c.mesh, surface, bvh, options, progress);
 }
 
 std::vector<uint32_t> BoundaryQuads(const HexMesh& mesh) {

@@ -127,24 +127,17 @@ int Fail(const CliIo& io, int code, const std::string& message) {
   return code;
 }
 
-/** --dump-grid: the adaptive grid preview, with its figures and warnings on stderr. */
-int WriteAdaptiveGrid(const CliArgs& c, const Pipeline& p, const CliIo& io) {
-  Pipeline::AdaptivePreview a = p.AdaptiveGridPreview();
-  if (a.status != Status::kOk) return Fail(io, ExitCode(a.status), a.message);
+/** --dump-grid: the conforming adaptive grid (the grid stage's mesh). */
+int WriteGridDump(const CliArgs& c, const Pipeline& p, const CliIo& io) {
   io::MeshFormat f;
   io::FormatFromPath(c.dump_grid, &f);
   std::string error;
-  if (!io.write_file(c.dump_grid, io::WriteMesh(a.mesh, f), &error))
+  const HexMesh& g = p.MeshOf(Stage::kGrid);
+  if (!io.write_file(c.dump_grid, io::WriteMesh(g, f), &error))
     return Fail(io, 1, "cannot write '" + c.dump_grid + "': " + error);
-  if (!c.quiet) {
-    char figures[160];
-    std::snprintf(figures, sizeof figures,
-                  "%zu cells, finest level %d, %zu rounds, marked ratio %.3g, %zu cells too thin",
-                  a.mesh.HexCount(), a.finest_level, a.rounds, a.marked_ratio, a.thin_cells);
-    io.err("hexmesh: wrote " + c.dump_grid + " (adaptive grid preview, not conforming: " +
-           figures + ")\n");
-    for (const Warning& w : a.warnings) io.err("hexmesh: warning: adaptive grid: " + w.message + "\n");
-  }
+  if (!c.quiet)
+    io.err("hexmesh: wrote " + c.dump_grid + " (conforming grid: " + std::to_string(g.HexCount()) +
+           " hexes)\n");
   return 0;
 }
 
@@ -168,7 +161,7 @@ int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
     io.err("hexmesh: wrote " + c.output + " (" + std::to_string(m.HexCount()) + " hexes, " +
            std::to_string(m.NodeCount()) + " nodes, stage '" + StageName(out) + "')\n");
   }
-  return c.dump_grid.empty() ? 0 : WriteAdaptiveGrid(c, p, io);
+  return c.dump_grid.empty() ? 0 : WriteGridDump(c, p, io);
 }
 
 }  // namespace
@@ -184,8 +177,8 @@ std::string CliUsage() {
       "  --report FILE.json     write the run report (see README)\n"
       "  --dump-features FILE.vtk  surfaces (SF), feature curves (CL), corners (CV)\n"
       "  --dump-field FILE.vtk  refinement source points and target levels\n"
-      "  --dump-grid FILE.vtk   the adaptive 3-refinement grid the field asks for (a\n"
-      "                         preview: not conforming; the mesh still uses a uniform grid)\n"
+      "  --dump-grid FILE.vtk   the conforming adaptive grid (the grid stage's mesh, with\n"
+      "                         cell data level and template), whatever --stage is\n"
       "  --sizing FILE.json     sizing field (see README)\n"
       "  --quiet                no progress lines\n"
       "  --help                 this text\n";

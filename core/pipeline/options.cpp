@@ -20,7 +20,7 @@ struct Field {
 const std::vector<Field>& Fields() {
   static const std::vector<Field> f = {
       {"size", &MeshOptions::size, nullptr, 0, 1e300},
-      {"max-level", nullptr, &MeshOptions::max_level, 0, 6},
+      {"max-level", nullptr, &MeshOptions::max_level, 0, 9},
       {"feature-angle", &MeshOptions::feature_angle, nullptr, 0, 180},
       {"curvature-angle", &MeshOptions::curvature_angle, nullptr, 0, 180},
       {"min-layers", nullptr, &MeshOptions::min_layers, 1, 20},
@@ -28,6 +28,7 @@ const std::vector<Field>& Fields() {
       {"max-cells", &MeshOptions::max_cells, nullptr, 1, 2e9},
       {"max-triangles", &MeshOptions::max_triangles, nullptr, 1, 2e9},
       {"smooth-iterations", nullptr, &MeshOptions::smooth_iterations, 0, 1000},
+      {"core-margin", &MeshOptions::core_margin, nullptr, 0, 1},
   };
   return f;
 }
@@ -63,7 +64,7 @@ const std::vector<OptionInfo>& OptionTable() {
       {"size", "size", "number",
        "coarsest (level-0) cell edge; 0 = longest bounding-box side / 8", "grid"},
       {"max-level", "maxLevel", "integer",
-       "deepest 3-refinement level (cell edge = size / 3^level), 0..6", "grid"},
+       "deepest 3-refinement level (cell edge = size / 3^level), 0..9", "grid"},
       {"feature-angle", "featureAngle", "number",
        "dihedral angle (degrees) above which an edge is a feature curve (CL)", "features"},
       {"curvature-angle", "curvatureAngle", "number",
@@ -78,6 +79,8 @@ const std::vector<OptionInfo>& OptionTable() {
        "reject STL files with more triangles than this", "read"},
       {"smooth-iterations", "smoothIterations", "integer",
        "quality stage: smoothing sweeps", "final"},
+      {"core-margin", "coreMargin", "number",
+       "core cells closer to the surface than this fraction of their size are removed", "core"},
       {"sizing", "sizing", "json",
        "sizing field (JSON; the CLI takes --sizing FILE.json)", "field"},
   };

@@ -13,6 +13,7 @@
 #include "core/grid/grid.h"
 #include "core/grid/refine.h"
 #include "core/io/stl.h"
+#include "core/mesh/conforming.h"
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
@@ -33,6 +34,7 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
       a.min_layers != b.min_layers || a.alpha != b.alpha || a.max_cells != b.max_cells ||
       a.sizing != b.sizing)
     return static_cast<int>(Stage::kGrid);
+  if (a.core_margin != b.core_margin) return static_cast<int>(Stage::kCore);
   if (a.smooth_iterations != b.smooth_iterations) return static_cast<int>(Stage::kFinal);
   return kStageCount;
 }
@@ -206,32 +208,70 @@ Status RunGrid(State& s, const ProgressFn& progress) {
     return Status::kTooManyCells;
   }
   grid::Grid coarse = grid::CoarseGrid(s.stats.bbox, h0);
-  field::LevelChoice lc = field::ChooseUniformLevel(
-      s.field, coarse, *s.bvh, fo, StageSpan(progress, Stage::kGrid, 0.3, 0.8));
-  if (lc.status != Status::kOk) return lc.status;
-  for (Warning& w : lc.warnings) s.warnings[2].push_back(std::move(w));
-  if (grid::UniformCellCount(coarse, lc.level) > s.options.max_cells) {
-    s.message = "the grid at level " + std::to_string(lc.level) + " would have " +
-                std::to_string(static_cast<long long>(grid::UniformCellCount(coarse, lc.level))) +
-                " cells, over --max-cells " +
-                std::to_string(static_cast<long long>(s.options.max_cells));
-    return Status::kTooManyCells;
+  // --max-cells bounds the conforming grid's elements. The refinement budgets leaves; when
+  // the templates take the element count over the budget, refine again with a smaller one.
+  double leaf_budget = s.options.max_cells;
+  mesh::ConformingResult cr;
+  grid::AdaptiveGridResult ar;
+  for (int attempt = 0;; ++attempt) {
+    fo.max_cells = leaf_budget;
+    ar = grid::RefineToField(coarse, s.field, *s.bvh, fo,
+                             StageSpan(progress, Stage::kGrid, 0.3, 0.75));
+    if (ar.status != Status::kOk) {
+      s.message = ar.message;
+      return ar.status;
+    }
+    cr = mesh::BuildConformingGrid(ar.grid, StageSpan(progress, Stage::kGrid, 0.75, 1.0));
+    if (cr.status != Status::kOk) {
+      s.message = cr.message;
+      return cr.status;
+    }
+    double elements = static_cast<double>(cr.mesh.HexCount());
+    if (elements <= s.options.max_cells || attempt == 3) {
+      if (attempt > 0 || elements > s.options.max_cells)
+        s.warnings[2].push_back(
+            {"max_cells", "the conforming grid's transition templates needed more elements than "
+                          "--max-cells; the grid was refined less (" +
+                              std::to_string(cr.mesh.HexCount()) + " elements)"});
+      break;
+    }
+    leaf_budget = std::max(1.0, 0.9 * leaf_budget * s.options.max_cells / elements);
   }
-  s.grid = grid::UniformGrid(coarse, lc.level);
-  s.grid_info = {lc.level, h0, s.grid.CellSize(lc.level), coarse.dims, s.grid.cells.size(),
-                 lc.ratio, lc.thickness, true};
-  if (progress && !progress(Stage::kGrid, 0.8)) return Status::kCancelled;
-  mesh::GridMeshResult gm = mesh::GridToHexMesh(s.grid);
-  if (gm.status != Status::kOk) {
-    s.message = gm.message;
-    return gm.status;
+  for (Warning& w : ar.warnings) s.warnings[2].push_back(std::move(w));
+  GridInfo& gi = s.grid_info;
+  gi = GridInfo{};
+  gi.level = ar.finest_level;
+  gi.coarse_size = h0;
+  gi.cell_size = grid::CellSizeAt(h0, ar.finest_level);
+  gi.dims = coarse.dims;
+  gi.cells = cr.mesh.HexCount();
+  gi.leaves = cr.tree.cells.size();
+  for (const grid::GridCell& c : cr.tree.cells) {
+    if (c.level >= gi.leaves_per_level.size()) gi.leaves_per_level.resize(c.level + 1, 0);
+    ++gi.leaves_per_level[c.level];
   }
-  s.meshes[2] = std::move(gm.mesh);
+  gi.uniform = gi.leaves_per_level.size() <= 1 || gi.leaves == gi.leaves_per_level.back();
+  gi.leaves_per_template = cr.leaves_per_kind;
+  gi.elements_per_template = cr.elements_per_kind;
+  gi.rounds = ar.rounds.size();
+  gi.upfront_refined = ar.upfront_refined;
+  if (!ar.rounds.empty()) {
+    gi.marked_ratio = ar.rounds.back().ratio;
+    gi.thickness_marked = ar.rounds.back().thickness;
+  }
+  gi.closure_passes = cr.closure_passes;
+  gi.closure_refined = cr.closure_refined;
+  gi.closure_marks = cr.closure_marks;
+  s.grid = std::move(cr.tree);
+  s.meshes[2] = std::move(cr.mesh);
   return Status::kOk;
 }
 
 Status RunCore(State& s, const ProgressFn& progress) {
-  mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageSpan(progress, Stage::kCore, 0, 1));
+  mesh::CoreOptions co;
+  co.margin = s.options.core_margin;
+  mesh::CoreResult cr = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
+                                          StageSpan(progress, Stage::kCore, 0, 1));
   if (cr.status != Status::kOk) {
     s.message = cr.message;
     const Box3& b = s.stats.bbox;
@@ -242,7 +282,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     }
     return cr.status;
   }
-  s.core_info = {cr.inside_cells, cr.removed_for_manifold};
+  s.core_info = {cr.inside_cells, cr.removed_for_margin, cr.removed_for_manifold};
   s.meshes[3] = std::move(cr.mesh);
   s.warnings[3] = std::move(cr.warnings);
   return Status::kOk;
@@ -352,37 +392,6 @@ std::string Pipeline::FeaturesVtk() const {
 std::string Pipeline::FieldVtk() const {
   if (!s_->done[static_cast<int>(Stage::kGrid)]) return {};
   return field::FieldVtk(s_->field, &s_->grid);
-}
-
-Pipeline::AdaptivePreview Pipeline::AdaptiveGridPreview() const {
-  AdaptivePreview p;
-  if (!s_->done[static_cast<int>(Stage::kGrid)]) {
-    p.status = Status::kInvalidOption;
-    p.message = "the adaptive grid needs the grid stage (run at least --stage grid)";
-    return p;
-  }
-  try {
-    double h0 = CoarseSize(s_->options, s_->stats.bbox);
-    grid::AdaptiveGridResult r = grid::RefineToField(grid::CoarseGrid(s_->stats.bbox, h0),
-                                                     s_->field, *s_->bvh,
-                                                     MakeFieldOptions(s_->options));
-    p.status = r.status;
-    p.message = r.message;
-    if (r.status != Status::kOk) return p;
-    p.mesh = mesh::LeavesToHexMesh(r.grid);
-    p.finest_level = r.finest_level;
-    p.rounds = r.rounds.size();
-    if (!r.rounds.empty()) {
-      p.marked_ratio = r.rounds.back().ratio;
-      p.thin_cells = r.rounds.back().thickness;
-    }
-    p.warnings = std::move(r.warnings);
-  } catch (const std::bad_alloc&) {
-    p = {};
-    p.status = Status::kInternal;
-    p.message = "out of memory while building the adaptive grid (lower --max-cells)";
-  }
-  return p;
 }
 
 }  // namespace hex::pipeline

@@ -97,23 +97,6 @@ class Pipeline {
   /// (empty if the grid stage has not run).
   std::string FieldVtk() const;
 
-  /// The adaptive 3-refinement grid for the current field and options, computed on demand
-  /// (grid::RefineToField with the paper's stop rule, marked ratio < alpha; balanced;
-  /// within --max-level and --max-cells), as hexes (mesh::LeavesToHexMesh: NOT conforming,
-  /// hanging nodes where levels meet). The grid stage itself stays uniform until the
-  /// 27-subdivision transition templates exist; this shows where the field refines
-  /// (--dump-grid). kInvalidOption when the grid stage has not run.
-  struct AdaptivePreview {
-    Status status = Status::kOk;
-    std::string message;
-    HexMesh mesh;
-    int finest_level = 0;
-    std::size_t rounds = 0;
-    double marked_ratio = 0;      ///< of the final grid
-    std::size_t thin_cells = 0;   ///< straddling cells still without an interior neighbour
-    std::vector<Warning> warnings;
-  };
-  AdaptivePreview AdaptiveGridPreview() const;
 
  /// Opaque stage state (core/pipeline/state.h); public only so the stage runners and the
   /// report writer, which live in their own files, can name it.

@@ -89,8 +89,25 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     for (int32_t d : g.dims) w.Int(d);
     w.EndArray();
     w.Key("cells").Int(g.cells);
+    w.Key("leaves").Int(g.leaves);
+    w.Key("leaves_per_level").BeginArray();
+    for (std::size_t n : g.leaves_per_level) w.Int(n);
+    w.EndArray();
+    static const char* const kTemplates[] = {"zero", "node", "edge", "face", "all"};
+    w.Key("leaves_per_template").BeginObject();
+    for (int k = 0; k < 4; ++k) w.Key(kTemplates[k]).Int(g.leaves_per_template[k]);
+    w.EndObject();
+    w.Key("elements_per_template").BeginObject();
+    for (int k = 0; k < 4; ++k) w.Key(kTemplates[k]).Int(g.elements_per_template[k]);
+    w.EndObject();
+    w.Key("rounds").Int(g.rounds);
+    w.Key("upfront_refined").Int(g.upfront_refined);
     w.Key("marked_ratio").Number(g.marked_ratio);
+    w.Key("alpha").Number(s.options.alpha);
     w.Key("thickness_marked").Int(g.thickness_marked);
+    w.Key("closure_passes").Int(g.closure_passes);
+    w.Key("closure_refined").Int(g.closure_refined);
+    w.Key("closure_marks").Int(g.closure_marks);
     w.EndObject();
     const field::RefinementField& f = s.field;
     w.Key("field").BeginObject();
@@ -103,6 +120,7 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
   if (s.done[static_cast<int>(Stage::kCore)]) {
     w.Key("core").BeginObject();
     w.Key("inside_cells").Int(s.core_info.inside_cells);
+    w.Key("removed_for_margin").Int(s.core_info.removed_for_margin);
     w.Key("removed_for_manifold").Int(s.core_info.removed_for_manifold);
     w.EndObject();
   }

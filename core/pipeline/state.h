@@ -17,7 +17,7 @@
 namespace hex::pipeline {
 
 struct GridInfo {
-  int level = 0;                 ///< uniform level used
+  int level = 0;                 ///< finest level of the leaves
   double coarse_size = 0;        ///< level-0 cell edge
   double cell_size = 0;          ///< leaf edge
   std::array<int32_t, 3> dims{}; ///< level-0 cells per axis
@@ -25,10 +25,18 @@ struct GridInfo {
   double marked_ratio = 0;       ///< refinement field's marked / all at the chosen level
   std::size_t thickness_marked = 0;  ///< cells the thickness rule still marks there
   bool uniform = true;
+  std::size_t leaves = 0;                    ///< leaves of the closed tree
+  std::vector<std::size_t> leaves_per_level;
+  std::array<std::size_t, 5> leaves_per_template{};    ///< mesh::TemplateKind order
+  std::array<std::size_t, 5> elements_per_template{};
+  std::size_t rounds = 0;                    ///< refinement rounds (mark -> refine -> balance)
+  std::size_t upfront_refined = 0;
+  std::size_t closure_passes = 0, closure_refined = 0, closure_marks = 0;
 };
 
 struct CoreInfo {
   std::size_t inside_cells = 0;
+  std::size_t removed_for_margin = 0;
   std::size_t removed_for_manifold = 0;
 };
 

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <set>
 #include <random>
 
 #include "common/shapes.h"
@@ -8,6 +9,7 @@
 #include "core/geometry/bvh.h"
 #include "core/grid/grid.h"
 #include "core/grid/refine.h"
+#include "core/mesh/conforming.h"
 #include "core/mesh/core_mesh.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
@@ -82,7 +84,7 @@ TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
   b.min = {0, 0, 0};
   b.max = {1, 1, 1};
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(b, 0.5), 1);
-  mesh::GridMeshResult r = mesh::GridToHexMesh(g);
+  mesh::ConformingResult r = mesh::BuildConformingGrid(g);
   ASSERT_EQ(r.status, Status::kOk);
   std::size_t n = 9;  // 3 coarse cells of 3 per axis
   EXPECT_EQ(r.mesh.HexCount(), n * n * n);
@@ -90,13 +92,47 @@ TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
   ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
 }
 
-TEST(CoreMeshTest, MixedLevelGridIsRefusedNotFaked) {
-  Box3 b;
-  b.min = {0, 0, 0};
-  b.max = {1, 1, 1};
-  grid::Grid g = grid::CoarseGrid(b, 0.5);
-  g.cells[0].level = 1;
-  EXPECT_EQ(mesh::GridToHexMesh(g).status, Status::kNotImplemented);
+// The core of a mixed-level grid: the transition elements are classified like any cell, the
+// boundary is a closed manifold, and the margin removes the cells too near the surface.
+TEST(CoreMeshTest, AdaptiveGridCoreIsManifoldAndHonoursTheMargin) {
+  Surface s = testing::Sphere({0, 0, 0}, 1);
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.5), 1);
+  std::vector<uint32_t> pick;
+  for (std::size_t n = 0; n < g.cells.size(); ++n)
+    if (g.CellBox(g.cells[n]).min[0] > 0.2) pick.push_back(static_cast<uint32_t>(n));
+  g = grid::RefineCells(g, pick);
+  grid::BalanceGrid(&g);
+  mesh::ConformingResult c = mesh::BuildConformingGrid(g);
+  ASSERT_EQ(c.status, Status::kOk);
+  mesh::CoreResult r0 = mesh::ExtractCore(c.mesh, s, bvh);
+  ASSERT_EQ(r0.status, Status::kOk) << r0.message;
+  std::set<int> levels(r0.mesh.level.begin(), r0.mesh.level.end());
+  EXPECT_GE(levels.size(), 2u);
+  ExpectClosedManifold(mesh::BoundaryQuads(r0.mesh));
+  mesh::CoreOptions o;
+  o.margin = 0.3;
+  mesh::CoreResult r1 = mesh::ExtractCore(c.mesh, s, bvh, o);
+  ASSERT_EQ(r1.status, Status::kOk) << r1.message;
+  EXPECT_GT(r1.removed_for_margin, 0u);
+  EXPECT_LT(r1.mesh.HexCount(), r0.mesh.HexCount());
+  ExpectClosedManifold(mesh::BoundaryQuads(r1.mesh));
+  // Every kept cell's nodes are at least margin x its size from the surface.
+  for (std::size_t h = 0; h < r1.mesh.HexCount(); ++h) {
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int k = 0; k < 8; ++k)
+      for (int a = 0; a < 3; ++a) {
+        double x = r1.mesh.positions[3 * r1.mesh.hexes[8 * h + k] + a];
+        lo[a] = std::min(lo[a], x), hi[a] = std::max(hi[a], x);
+      }
+    double size = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+    for (int k = 0; k < 8; ++k) {
+      const double* p = &r1.mesh.positions[3 * r1.mesh.hexes[8 * h + k]];
+      double d = 1 - std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);  // sphere of radius 1
+      ASSERT_GE(d, 0.3 * size * 0.98) << "hex " << h;
+    }
+  }
 }
 
 // Property: a union of random overlapping spheres gives many edge- and vertex-touching cell
@@ -131,31 +167,9 @@ TEST(CoreMeshTest, CancelStopsTheStage) {
   geometry::Bvh bvh(s);
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.5), 1);
   int calls = 0;
-  mesh::CoreResult r = mesh::ExtractCore(g, s, bvh, [&](double) { return ++calls < 3; });
+  mesh::CoreResult r = mesh::ExtractCore(g, s, bvh, {}, [&](double) { return ++calls < 3; });
   EXPECT_EQ(r.status, Status::kCancelled);
   EXPECT_EQ(r.mesh.HexCount(), 0u);
-}
-
-TEST(LeavesToHexMesh, SharesCoincidentCornersOfMixedLevels) {
-  Box3 b;
-  b.min = {0, 0, 0};
-  b.max = {1, 1, 1};
-  grid::Grid g = grid::CoarseGrid(b, 1.0);  // 2 x 2 x 2 level-0 cells
-  ASSERT_EQ(g.cells.size(), 8u);
-  g = grid::RefineCells(g, {0});
-  HexMesh m = mesh::LeavesToHexMesh(g);
-  EXPECT_EQ(m.HexCount(), 7u + 27u);
-  // 27 level-0 nodes plus the refined cell's 4^3 = 64, 8 of which are its own corners.
-  EXPECT_EQ(m.NodeCount(), 27u + 64u - 8u);
-  EXPECT_EQ(m.level.size(), m.HexCount());
-  double volume = 0;
-  for (std::size_t h = 0; h < m.HexCount(); ++h) {
-    const double* p0 = &m.positions[3 * m.hexes[8 * h]];
-    const double* p6 = &m.positions[3 * m.hexes[8 * h + 6]];  // the opposite corner
-    volume += (p6[0] - p0[0]) * (p6[1] - p0[1]) * (p6[2] - p0[2]);
-    EXPECT_GT(p6[0] - p0[0], 0);  // VTK order: corner 6 is (x1, y1, z1)
-  }
-  EXPECT_NEAR(volume, 8.0, 1e-12);
 }
 
 }  // namespace
