@@ -18,7 +18,9 @@
 // tested as a box all the same: the rule counts layers of the local cell size
 // (judging by the coarser leaf instead would make refining the thin cell never
 // help, since the coarse neighbour keeps straddling). min_layers = 3 is exactly
-// that rule; min_layers <= 2 switches it off; min_layers = k > 3 asks, for one
+// that rule; min_layers <= 2 switches it off. Cells within two cells (of their
+// own size) of a CL are exempt: a wedge at a crease looks the same at every
+// scale, so no refinement could meet the rule there. min_layers = k > 3 asks, for one
 // of the 26 directions d, that the cells of its size at ijk + j * d (j = 1 ..
 // k - 2) are all interior. The local wall thickness (rays along -normal from
 // points spread over the triangles by area, shape-diameter style) is measured

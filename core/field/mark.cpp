@@ -62,7 +62,56 @@ struct Pass {
   /// Packed (level, ijk) of every proper ancestor of a leaf, when the leaves
   /// are not one complete uniform grid (prunes FindStraddling's descent).
   std::unordered_set<uint64_t> ancestors;
+  /// CL segments bucketed by level-0 cell (packed level-0 ijk -> segment ids).
+  std::unordered_map<uint64_t, std::vector<uint32_t>> segment_buckets;
 };
+
+/** Buckets every CL segment into the level-0 cells its bounding box overlaps. */
+void BucketSegments(Pass* p) {
+  const std::vector<double>& s = p->field.curve_segments;
+  const LeafIndex& x = p->index;
+  const double h = x.CellSize(0);
+  for (std::size_t e = 0; 6 * e + 5 < s.size(); ++e) {
+    int64_t lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+      double mn = std::min(s[6 * e + a], s[6 * e + 3 + a]), mx = std::max(s[6 * e + a], s[6 * e + 3 + a]);
+      lo[a] = std::max<int64_t>(0, static_cast<int64_t>(std::floor((mn - x.Origin()[a]) / h)));
+      hi[a] = std::min<int64_t>(x.Extent(0, a) - 1, static_cast<int64_t>(std::floor((mx - x.Origin()[a]) / h)));
+    }
+    for (int64_t k = lo[2]; k <= hi[2]; ++k)
+      for (int64_t j = lo[1]; j <= hi[1]; ++j)
+        for (int64_t i = lo[0]; i <= hi[0]; ++i)
+          p->segment_buckets[LeafIndex::Key(0, i, j, k)].push_back(static_cast<uint32_t>(e));
+  }
+}
+
+/** True when a CL segment passes within two cells (of c's size) of cell c: there the
+ *  thickness rule cannot be met at any level (a wedge at a crease looks the same at every
+ *  scale), so those cells are exempt from it. */
+bool NearCrease(const Pass* p, const grid::GridCell& c) {
+  if (p->segment_buckets.empty()) return false;
+  const LeafIndex& x = p->index;
+  Box3 b = x.CellBox(c);
+  const double reach = 2 * x.CellSize(c.level), h0 = x.CellSize(0);
+  for (int a = 0; a < 3; ++a) b.min[a] -= reach, b.max[a] += reach;
+  int64_t lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::max<int64_t>(0, static_cast<int64_t>(std::floor((b.min[a] - x.Origin()[a]) / h0)));
+    hi[a] = std::min<int64_t>(x.Extent(0, a) - 1, static_cast<int64_t>(std::floor((b.max[a] - x.Origin()[a]) / h0)));
+  }
+  const std::vector<double>& s = p->field.curve_segments;
+  for (int64_t k = lo[2]; k <= hi[2]; ++k)
+    for (int64_t j = lo[1]; j <= hi[1]; ++j)
+      for (int64_t i = lo[0]; i <= hi[0]; ++i) {
+        auto it = p->segment_buckets.find(LeafIndex::Key(0, i, j, k));
+        if (it == p->segment_buckets.end()) continue;
+        for (uint32_t e : it->second)
+          if (SegmentHitsBox({s[6 * e], s[6 * e + 1], s[6 * e + 2]},
+                             {s[6 * e + 3], s[6 * e + 4], s[6 * e + 5]}, b))
+            return true;
+      }
+  return false;
+}
 
 /** Fills p->ancestors unless the leaves form one complete uniform grid. */
 void CollectAncestors(Pass* p) {
@@ -172,15 +221,18 @@ bool InteriorChain(Pass* p, const grid::GridCell& c) {
   return false;
 }
 
-/** Thickness criterion on every straddling leaf below max_level. */
+/** Thickness criterion on every straddling leaf below max_level that is not within two
+ *  cells of a CL (NearCrease). */
 void MarkThickness(Pass* p) {
   if (p->o.min_layers <= 2) return;
   const LeafIndex& x = p->index;
+  BucketSegments(p);
   for (std::size_t n = 0; n < x.Count(); ++n) {
     if (n % 16384 == 0 && !Checkpoint(p, 0.5 + 0.4 * n / x.Count())) return;
     if (!p->straddle[n]) continue;
     grid::GridCell c = x.Cell(n);
     if (c.level >= p->o.max_level) continue;
+    if (NearCrease(p, c)) continue;
     bool ok = false;
     if (p->o.min_layers == 3) {
       ok = TouchingInterior(p, c);

@@ -316,7 +316,13 @@ AdaptiveGridResult RefineToField(const Grid& coarse, const field::RefinementFiel
   }
   const field::FieldOptions capped = CapLevel(coarse, o, &r.warnings);
   r.grid = coarse;
-  if (!RefineUpFront(field, capped, progress, &r))
+  // The up-front step takes the sizing and curvature targets only. Per-sample thickness
+  // targets over-refine: a ray from next to a sharp edge measures the wedge, not the wall,
+  // and asks for the finest level along every such edge; the rounds test the thickness
+  // rule itself (with its crease exemption) instead.
+  field::RefinementField upfront = field;
+  upfront.min_layers = 0;
+  if (!RefineUpFront(upfront, capped, progress, &r))
     r.warnings.push_back({"max_cells", "the levels the field asks for need more than "
                                        "--max-cells cells; refined as far as it fits"});
   if (r.status != Status::kOk) return r;
