@@ -1,5 +1,7 @@
 // Building the refinement field (paper section 2.2): curvature source points,
 // thickness samples, sizing spec. Marking cells with it is in mark.cpp.
+#include <array>
+#include <unordered_map>
 #include "core/field/field.h"
 #include "core/geometry/vec3.h"
 
@@ -222,6 +224,49 @@ void CheckSizingIds(const SizingSpec& sz, const features::Features& f,
 
 }  // namespace
 
+namespace {
+
+/** Per CL edge (features order): 1 when the solid's angle there is below 90 degrees
+ *  (convex, normals turning by more than 90); 0 for open and non-manifold edges. */
+std::vector<uint8_t> AcuteSegments(const Surface& s, const features::Features& f) {
+  const std::size_t ne = f.edges.size() / 2;
+  std::vector<uint8_t> acute(ne, 0);
+  std::unordered_map<uint64_t, std::size_t> index;
+  for (std::size_t e = 0; e < ne; ++e)
+    index[(uint64_t(std::min(f.edges[2 * e], f.edges[2 * e + 1])) << 32) |
+          std::max(f.edges[2 * e], f.edges[2 * e + 1])] = e;
+  auto P = [&](uint32_t v) {
+    return std::array<double, 3>{s.positions[3 * v], s.positions[3 * v + 1], s.positions[3 * v + 2]};
+  };
+  auto normal = [&](uint32_t t) {
+    auto a = P(s.triangles[3 * t]), b = P(s.triangles[3 * t + 1]), c = P(s.triangles[3 * t + 2]);
+    std::array<double, 3> u{b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w{c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    return std::array<double, 3>{u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+  };
+  for (uint32_t t = 0; t < s.TriangleCount(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      int32_t o = s.neighbors[3 * t + k];
+      if (o < 0 || static_cast<uint32_t>(o) < t) continue;
+      uint32_t a = s.triangles[3 * t + k], b = s.triangles[3 * t + (k + 1) % 3];
+      std::pair<uint32_t, uint32_t> key{std::min(a, b), std::max(a, b)};
+      auto it = index.find((uint64_t(key.first) << 32) | key.second);
+      if (it == index.end()) continue;
+      const std::size_t lo = it->second;
+      auto n1 = normal(t), n2 = normal(static_cast<uint32_t>(o));
+      double dot = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2];
+      // The other triangle's far vertex below t's plane: the edge is convex.
+      uint32_t far = s.triangles[3 * o];
+      for (int j = 0; j < 3; ++j)
+        if (s.triangles[3 * o + j] != a && s.triangles[3 * o + j] != b) far = s.triangles[3 * o + j];
+      auto pa = P(a), pf = P(far);
+      double side = n1[0] * (pf[0] - pa[0]) + n1[1] * (pf[1] - pa[1]) + n1[2] * (pf[2] - pa[2]);
+      acute[lo] = side < 0 && dot < 0 ? 1 : 0;
+    }
+  return acute;
+}
+
+}  // namespace
+
 FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
                                  const geometry::Bvh& bvh,
                                  const FieldOptions& o,
@@ -263,6 +308,7 @@ FieldResult BuildRefinementField(const Surface& s, const features::Features& f,
     for (int a = 0; a < 3; ++a)
       field.curve_segments.push_back(s.positions[3 * v + a]);
   field.segment_curve = f.edge_curve;
+  field.segment_acute = AcuteSegments(s, f);
   return r;
 }
 

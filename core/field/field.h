@@ -19,8 +19,9 @@
 // (judging by the coarser leaf instead would make refining the thin cell never
 // help, since the coarse neighbour keeps straddling). min_layers = 3 is exactly
 // that rule; min_layers <= 2 switches it off. Cells within two cells (of their
-// own size) of a CL are exempt: a wedge at a crease looks the same at every
-// scale, so no refinement could meet the rule there. min_layers = k > 3 asks, for one
+// own size) of an acute CL (the solid's angle there below 90 degrees) are exempt
+// once they are no larger than the thickness estimate / min_layers: such a wedge
+// looks the same at every scale, so no refinement could meet the rule there. min_layers = k > 3 asks, for one
 // of the 26 directions d, that the cells of its size at ijk + j * d (j = 1 ..
 // k - 2) are all interior. The local wall thickness (rays along -normal from
 // points spread over the triangles by area, shape-diameter style) is measured
@@ -135,6 +136,9 @@ struct RefinementField {
       triangle_surface;  ///< #T SF id per triangle (per-SF sizing)
   std::vector<double> curve_segments;   ///< 6 * #E CL segments (a xyz, b xyz)
   std::vector<uint32_t> segment_curve;  ///< #E curve id per segment
+  /// #E 1 when the solid's angle at the segment is acute (below 90 degrees: a convex edge
+  /// whose normals turn by more than 90 degrees); 0 for open and non-manifold edges.
+  std::vector<uint8_t> segment_acute;
   SizingSpec sizing;
   int min_layers = 3;
   int max_level = 2;

@@ -72,6 +72,7 @@ void BucketSegments(Pass* p) {
   const LeafIndex& x = p->index;
   const double h = x.CellSize(0);
   for (std::size_t e = 0; 6 * e + 5 < s.size(); ++e) {
+    if (e < p->field.segment_acute.size() && !p->field.segment_acute[e]) continue;
     int64_t lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
       double mn = std::min(s[6 * e + a], s[6 * e + 3 + a]), mx = std::max(s[6 * e + a], s[6 * e + 3 + a]);
@@ -85,12 +86,16 @@ void BucketSegments(Pass* p) {
   }
 }
 
-/** True when a CL segment passes within two cells (of c's size) of cell c: there the
+/** True when an acute CL segment passes within two cells (of c's size) of cell c and the
+ *  cell is no larger than the thickness estimate / min_layers: there the
  *  thickness rule cannot be met at any level (a wedge at a crease looks the same at every
  *  scale), so those cells are exempt from it. */
 bool NearCrease(const Pass* p, const grid::GridCell& c) {
   if (p->segment_buckets.empty()) return false;
   const LeafIndex& x = p->index;
+  // Only once the cells resolve the walls (edge <= the thickness estimate / min_layers):
+  // coarser cells near a blade's acute edge are thin-wall cells, not wedge cells.
+  if (!(x.CellSize(c.level) * p->o.min_layers <= p->field.thickness_estimate)) return false;
   Box3 b = x.CellBox(c);
   const double reach = 2 * x.CellSize(c.level), h0 = x.CellSize(0);
   for (int a = 0; a < 3; ++a) b.min[a] -= reach, b.max[a] += reach;

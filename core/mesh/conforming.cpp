@@ -264,7 +264,8 @@ bool Emit(const grid::Grid& g, const KeySet& marks, const FractionFn& progress,
 
 }  // namespace
 
-ConformingResult BuildConformingGrid(grid::Grid tree, const FractionFn& progress) {
+ConformingResult BuildConformingGrid(grid::Grid tree, double max_elements,
+                                     const FractionFn& progress) {
   ConformingResult r;
   std::vector<uint64_t> extras;
   for (;;) {
@@ -298,6 +299,13 @@ ConformingResult BuildConformingGrid(grid::Grid tree, const FractionFn& progress
     refine.erase(std::unique(refine.begin(), refine.end()), refine.end());
     r.closure_refined += refine.size();
     r.closure_refined += grid::RefineAndBalance(&tree, refine);
+    if (static_cast<double>(tree.cells.size()) > max_elements) {
+      r.status = Status::kTooManyCells;
+      r.message = "the template closure refined the grid to " + std::to_string(tree.cells.size()) +
+                  " leaves, over the element budget of " +
+                  std::to_string(static_cast<long long>(max_elements));
+      return r;
+    }
   }
   r.tree = std::move(tree);
   return r;

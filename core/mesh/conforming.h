@@ -28,7 +28,7 @@
 namespace hex::mesh {
 
 struct ConformingResult {
-  Status status = Status::kOk;  ///< kOk, kCancelled, kInternal (closure did not settle)
+  Status status = Status::kOk;  ///< kOk, kCancelled, kTooManyCells, kInternal (no settling)
   std::string message;
   grid::Grid tree;       ///< the balanced, closed leaves the mesh was built from
   /// Every element, origin kGrid; level = the leaf's level for its unsplit or transition
@@ -43,9 +43,14 @@ struct ConformingResult {
 };
 
 /// The conforming mesh of the balanced grid `tree` (see the file comment). Deterministic.
-/// `progress` gets a rough fraction; when it returns false the result is kCancelled.
+/// kTooManyCells (and no mesh) as soon as the closure's refinement takes the leaves over
+/// `max_elements` (every leaf gives at least one element): the closure of Schneiders'
+/// template set can spread refinement over large regions where the refined region has
+/// concave corners. `progress` gets a rough fraction; when it returns false the result is
+/// kCancelled.
 /// Node positions are origin + integer multiples of (finest cell edge / 12), so nodes that
 /// coincide are one node, exactly.
-ConformingResult BuildConformingGrid(grid::Grid tree, const FractionFn& progress = nullptr);
+ConformingResult BuildConformingGrid(grid::Grid tree, double max_elements = 1e300,
+                                     const FractionFn& progress = nullptr);
 
 }  // namespace hex::mesh

@@ -213,6 +213,7 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   double leaf_budget = s.options.max_cells;
   mesh::ConformingResult cr;
   grid::AdaptiveGridResult ar;
+  bool closure_fallback = false, over_budget = false;
   for (int attempt = 0;; ++attempt) {
     fo.max_cells = leaf_budget;
     ar = grid::RefineToField(coarse, s.field, *s.bvh, fo,
@@ -221,20 +222,48 @@ Status RunGrid(State& s, const ProgressFn& progress) {
       s.message = ar.message;
       return ar.status;
     }
-    cr = mesh::BuildConformingGrid(ar.grid, StageSpan(progress, Stage::kGrid, 0.75, 1.0));
+    // Schneiders' closure can spread refinement over whole regions where the refined
+    // region has concave corners (templates.h): past kClosureGrowth times the leaves the
+    // field asked for, the grid is rebuilt one level coarser, and after that falls back
+    // to the finest uniform grid within the budget (which needs no closure).
+    constexpr double kClosureGrowth = 3;
+    const double cap = std::min<double>(s.options.max_cells, kClosureGrowth * ar.grid.cells.size());
+    cr = mesh::BuildConformingGrid(ar.grid, cap, StageSpan(progress, Stage::kGrid, 0.75, 1.0));
+    if (cr.status == Status::kTooManyCells && ar.finest_level > 0) {
+      const int finest = ar.finest_level;
+      std::string why = cr.message + " (" + std::to_string(ar.grid.cells.size()) +
+                        " leaves before the closure, finest level " + std::to_string(finest) + ")";
+      if (!closure_fallback) {
+        closure_fallback = true;
+        fo.max_level = finest - 1;
+        s.warnings[2].push_back({"closure_spread", why + "; rebuilt with max-level " +
+                                                       std::to_string(fo.max_level)});
+        continue;
+      }
+      int level = finest;
+      while (level > 0 && grid::UniformCellCount(coarse, level) > s.options.max_cells) --level;
+      ar = grid::AdaptiveGridResult{};
+      ar.grid = grid::UniformGrid(coarse, level);
+      ar.finest_level = level;
+      s.warnings[2].push_back({"closure_spread", why + "; fell back to a uniform grid at level " +
+                                                     std::to_string(level)});
+      cr = mesh::BuildConformingGrid(ar.grid, s.options.max_cells,
+                                     StageSpan(progress, Stage::kGrid, 0.75, 1.0));
+    }
     if (cr.status != Status::kOk) {
       s.message = cr.message;
       return cr.status;
     }
     double elements = static_cast<double>(cr.mesh.HexCount());
-    if (elements <= s.options.max_cells || attempt == 3) {
-      if (attempt > 0 || elements > s.options.max_cells)
+    if (elements <= s.options.max_cells || attempt >= 8) {
+      if (over_budget || elements > s.options.max_cells)
         s.warnings[2].push_back(
             {"max_cells", "the conforming grid's transition templates needed more elements than "
                           "--max-cells; the grid was refined less (" +
                               std::to_string(cr.mesh.HexCount()) + " elements)"});
       break;
     }
+    over_budget = true;
     leaf_budget = std::max(1.0, 0.9 * leaf_budget * s.options.max_cells / elements);
   }
   for (Warning& w : ar.warnings) s.warnings[2].push_back(std::move(w));

@@ -565,10 +565,31 @@ TEST(Field, MixedLevelThicknessMatchesBruteForce) {
   }
   std::vector<uint32_t> want;
   std::size_t differs_from_leaf_rule = 0;
+  // Cells within two of their own size of an acute CL are exempt: brute force over the
+  // segments (sampled finely). A box has no acute edge, so none is exempt here.
+  auto near_crease = [&](const Box3& cb, double h) {
+    const std::vector<double>& sg = m.field.curve_segments;
+    for (std::size_t e = 0; 6 * e + 5 < sg.size(); ++e)
+      for (int t = 0; t <= 200 && m.field.segment_acute[e]; ++t) {
+        double u = t / 200.0, q[3];
+        bool in = true;
+        for (int a = 0; a < 3; ++a) {
+          q[a] = sg[6 * e + a] + u * (sg[6 * e + 3 + a] - sg[6 * e + a]);
+          in = in && q[a] >= cb.min[a] - 2 * h - 1e-12 && q[a] <= cb.max[a] + 2 * h + 1e-12;
+        }
+        if (in) return true;
+      }
+    return false;
+  };
+  std::size_t exempt = 0;
   for (uint32_t c = 0; c < g.cells.size(); ++c) {
     if (!strad[c]) continue;
     Box3 cb = TestCellBox(g, g.cells[c]);
     double h = cb.max[0] - cb.min[0];
+    if (near_crease(cb, h)) {
+      ++exempt;
+      continue;
+    }
     bool ok = false;
     for (int d = 0; d < 27 && !ok; ++d) {
       if (d == 13) continue;
@@ -591,6 +612,7 @@ TEST(Field, MixedLevelThicknessMatchesBruteForce) {
     if (!ok) want.push_back(c);
   }
   EXPECT_GT(differs_from_leaf_rule, 0u) << "the grid should exercise both rules";
+  EXPECT_EQ(exempt, 0u);
   EXPECT_EQ(r.cells, want);
   EXPECT_EQ(r.thickness, want.size());
   EXPECT_GT(want.size(), 0u);
