@@ -11,9 +11,11 @@ FILE's directory: {"nodes", "hexes", "coord_sum", "coord_abs_sum", "conn_checksu
 conn_checksum = sum over hexes of sum_{i<8} (i+1) * node_i (0-based nodes; order-sensitive).
 Per-cell fields are compared where the format carries them: level/origin/scaled_jacobian
 (vtk, vtu, gmsh), level as the Medit hex reference, level as the Abaqus LEVEL<n> element sets.
+A field whose sum the summary gives and the format carries must come back: a file without it
+is a mismatch (exit 1), not a skip.
 
 Exit status: 0 all files match, 1 a mismatch, 2 unreadable input or bad usage,
-77 meshio is not importable (the C++ test turns this into a skip).
+77 meshio is not importable (the C++ test skips on it, or fails when CI is set).
 """
 import json
 import math
@@ -21,6 +23,9 @@ import os
 import sys
 
 EXTENSIONS = (".vtk", ".vtu", ".mesh", ".msh", ".inp")
+# The per-cell fields (as summary keys) each format has room for.
+CARRIED = {".vtk": ("level_sum", "origin_sum", "sj_sum"), ".vtu": ("level_sum", "origin_sum", "sj_sum"),
+           ".msh": ("level_sum", "origin_sum", "sj_sum"), ".mesh": ("level_sum",), ".inp": ("level_sum",)}
 
 
 def collect(paths):
@@ -85,8 +90,11 @@ def summarize(path):
     return got
 
 
-def compare(got, exp):
+def compare(got, exp, path):
     errors = []
+    for key in CARRIED.get(os.path.splitext(path.lower())[1], ()):
+        if key in exp and got.get(key) is None:
+            errors.append("%s: the per-cell field did not come back (missing from the file)" % key)
     for key in ("nodes", "hexes", "conn_checksum"):
         if got[key] != exp[key]:
             errors.append("%s: got %r, expected %r" % (key, got[key], exp[key]))
@@ -94,11 +102,9 @@ def compare(got, exp):
         if not math.isclose(got[key], exp[key], rel_tol=1e-12, abs_tol=1e-12 * exp["coord_abs_sum"]):
             errors.append("%s: got %.17g, expected %.17g" % (key, got[key], exp[key]))
     for key in ("level_sum", "origin_sum"):
-        if key in got and key in exp and got[key] != exp[key]:
+        if got.get(key) is not None and key in exp and got[key] != exp[key]:
             errors.append("%s: got %r, expected %r" % (key, got[key], exp[key]))
-    if "level_sum" in exp and "level_sum" in got and got["level_sum"] is None:
-        errors.append("level_sum: the per-cell level did not come back")
-    if "sj_sum" in got and "sj_sum" in exp and not math.isclose(got["sj_sum"], exp["sj_sum"],
+    if got.get("sj_sum") is not None and "sj_sum" in exp and not math.isclose(got["sj_sum"], exp["sj_sum"],
                                                                  rel_tol=1e-6, abs_tol=1e-6):
         errors.append("sj_sum: got %r, expected %r" % (got["sj_sum"], exp["sj_sum"]))
     return errors
@@ -125,7 +131,7 @@ def main(argv):
             print("FAIL %s: cannot read: %s: %s" % (path, type(e).__name__, e))
             status = max(status, 2)
             continue
-        errors = compare(got, exp)
+        errors = compare(got, exp, path)
         fields = [k for k in ("level_sum", "origin_sum", "sj_sum") if got.get(k) is not None]
         if errors:
             print("FAIL %s: %s" % (path, "; ".join(errors)))

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "common/required_tool.h"
 #include "common/shapes.h"
 #include "core/geometry/bvh.h"
 #include "core/geometry/bvh_internal.h"
@@ -660,7 +661,7 @@ TEST(Bvh, OverlappingShellsAreAUnion) {
 
 TEST(Bvh, CorpusModelsMatchBruteForce) {
   const std::vector<std::string> models = CorpusModels();
-  if (models.empty()) GTEST_SKIP() << "no corpus at " << HEXMESH_SHARED_DIR;
+  if (models.empty()) HEX_REQUIRE_TOOL_OR_SKIP("no corpus at " << HEXMESH_SHARED_DIR);
   int loaded = 0;
   for (const std::string& path : models) {
     SCOPED_TRACE(path);

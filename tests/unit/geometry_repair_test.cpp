@@ -1,14 +1,12 @@
 // Tests for core/geometry/surface_repair: welding, degenerate and duplicate
-// removal, adjacency, shells, orientation (with a randomised property test),
-// the bad corpus and the 1M-triangle timing.
+// removal, adjacency, shells, orientation (with a randomised property test)
+// and the bad corpus. No timings here: tools/bench_stl.cpp measures the repair time.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <map>
 #include <random>
 #include <string>

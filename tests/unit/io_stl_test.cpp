@@ -1,10 +1,9 @@
-// Tests for core/io/stl: every reader path, the error messages, the bad corpus
-// and the binary read throughput.
+// Tests for core/io/stl: every reader path, the error messages and the bad corpus.
+// Read throughput is not measured here; tools/bench_stl.cpp measures it.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>

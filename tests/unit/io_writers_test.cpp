@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "common/required_tool.h"
 #include "core/io/mesh_writers.h"
 #include "core/mesh/hex_topology.h"
 
@@ -300,13 +301,19 @@ std::string ExpectedJson(const HexMesh& m) {
       buf, sizeof buf,
       "{\"nodes\": %zu, \"hexes\": %zu, \"coord_sum\": %.17g, "
       "\"coord_abs_sum\": %.17g, "
-      "\"conn_checksum\": %llu, \"level_sum\": %llu, \"origin_sum\": %llu, "
-      "\"sj_sum\": %.17g}\n",
+      "\"conn_checksum\": %llu, \"level_sum\": %llu",
       m.NodeCount(), m.HexCount(), sum, abs_sum,
       static_cast<unsigned long long>(conn),
-      static_cast<unsigned long long>(level),
-      static_cast<unsigned long long>(origin), sj_sum);
-  return buf;
+      static_cast<unsigned long long>(level));
+  std::string json = buf;
+  // Only the fields the mesh has: the checker requires every field named here.
+  if (!m.origin.empty())
+    json += ", \"origin_sum\": " + std::to_string(origin);
+  if (!m.quality.empty()) {
+    std::snprintf(buf, sizeof buf, ", \"sj_sum\": %.17g", sj_sum);
+    json += buf;
+  }
+  return json + "}\n";
 }
 
 void WriteAllFormats(const HexMesh& m, const fs::path& dir) {
@@ -329,7 +336,7 @@ TEST(MeshWriters, MeshioReadsAllFiveFormats) {
                           " > " + (dir / "log.txt").string() + " 2>&1";
   const int rc = RunShell(cmd);
   const std::string log = ReadFile(dir / "log.txt");
-  if (rc == 77 || rc == 127) GTEST_SKIP() << log;
+  if (rc == 77 || rc == 127) HEX_REQUIRE_TOOL_OR_SKIP("meshio not importable: " << log);
   EXPECT_EQ(rc, 0) << cmd << "\n" << log;
   std::size_t ok = 0;
   for (std::size_t p = log.find("OK "); p != std::string::npos;
@@ -351,14 +358,37 @@ TEST(MeshWriters, MeshioCheckDetectsAWrongFile) {
       std::string(HEXMESH_SOURCE_DIR) + "/tests/cli/roundtrip_meshio.py";
   const int rc = RunShell("/usr/bin/python3 " + script + " " + dir.string() +
                           " > /dev/null 2>&1");
-  if (rc == 77 || rc == 127) GTEST_SKIP() << "meshio not importable";
+  if (rc == 77 || rc == 127) HEX_REQUIRE_TOOL_OR_SKIP("meshio not importable");
   EXPECT_EQ(rc, 1);
+  fs::remove_all(dir);
+}
+
+TEST(MeshWriters, MeshioCheckFlagsMissingCellData) {
+  // A .vtk file without its CELL_DATA (level, origin, scaled_jacobian) must be a mismatch,
+  // not a pass with fewer fields checked.
+  const fs::path dir = TempDir("hexmesh_io_meshio_nofields");
+  const HexMesh m = Block(3, 2, 2);
+  const std::string vtk = WriteVtk(m);
+  const std::size_t cell_data = vtk.find("CELL_DATA");
+  ASSERT_NE(cell_data, std::string::npos);
+  std::ofstream(dir / "block.vtk") << vtk.substr(0, cell_data);
+  std::ofstream(dir / "expected.json") << ExpectedJson(m);
+  const std::string script =
+      std::string(HEXMESH_SOURCE_DIR) + "/tests/cli/roundtrip_meshio.py";
+  const std::string log_path = (dir / "log.txt").string();
+  const int rc = RunShell("/usr/bin/python3 " + script + " " + dir.string() +
+                          " > " + log_path + " 2>&1");
+  const std::string log = ReadFile(dir / "log.txt");
+  if (rc == 77 || rc == 127) HEX_REQUIRE_TOOL_OR_SKIP("meshio not importable: " << log);
+  EXPECT_EQ(rc, 1) << log;
+  for (const char* key : {"level_sum", "origin_sum", "sj_sum"})
+    EXPECT_NE(log.find(key), std::string::npos) << key << " not flagged:\n" << log;
   fs::remove_all(dir);
 }
 
 TEST(MeshWriters, JudgeAcceptsConformingBlock) {
   const std::string judge = std::string(HEXMESH_SHARED_DIR) + "/eval/judge.py";
-  if (!fs::exists(judge)) GTEST_SKIP() << "no judge at " << judge;
+  if (!fs::exists(judge)) HEX_REQUIRE_TOOL_OR_SKIP("no judge at " << judge);
   const fs::path dir = TempDir("hexmesh_io_judge");
   const HexMesh m = Block(3, 2, 2);
   for (MeshFormat f :
@@ -368,7 +398,7 @@ TEST(MeshWriters, JudgeAcceptsConformingBlock) {
     const fs::path out = dir / "judge.json";
     const int rc = RunShell("/usr/bin/python3 " + judge + " " + file.string() +
                             " > " + out.string() + " 2>/dev/null");
-    if (rc == 127) GTEST_SKIP() << "no /usr/bin/python3";
+    if (rc == 127) HEX_REQUIRE_TOOL_OR_SKIP("no /usr/bin/python3");
     const std::string json = ReadFile(out);
     EXPECT_EQ(rc, 0) << json;
     EXPECT_NE(json.find("\"valid\": true"), std::string::npos) << file << "\n"

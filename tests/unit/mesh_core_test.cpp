@@ -1,8 +1,8 @@
 #include <gtest/gtest.h>
 
-#include <map>
 #include <random>
 
+#include "common/mesh_checks.h"
 #include "common/shapes.h"
 #include "common/surface_builder.h"
 #include "core/geometry/bvh.h"
@@ -17,15 +17,11 @@ namespace {
 
 using testing::BoundsOf;
 
-/** Every boundary edge is used by exactly two boundary quads, once in each direction. */
-void ExpectClosedManifold(const std::vector<uint32_t>& quads) {
-  std::map<std::pair<uint32_t, uint32_t>, int> directed;
-  for (std::size_t q = 0; q < quads.size() / 4; ++q)
-    for (int k = 0; k < 4; ++k) ++directed[{quads[4 * q + k], quads[4 * q + (k + 1) % 4]}];
-  for (const auto& [e, n] : directed) {
-    ASSERT_EQ(n, 1) << "directed edge " << e.first << "-" << e.second;
-    ASSERT_EQ(directed.count({e.second, e.first}), 1u) << "edge used once";
-  }
+/** The core's boundary is a closed, oriented 2-manifold (edges and vertices), and
+    mesh::BoundaryQuads finds the same boundary as the independent check. */
+void ExpectClosedManifold(const HexMesh& m) {
+  EXPECT_TRUE(testing::IsClosedManifold(m));
+  EXPECT_EQ(mesh::BoundaryQuads(m).size() / 4, testing::CheckBoundary(m).boundary_quads);
 }
 
 TEST(GridTest, CoarseGridCoversBoxWithMargin) {
@@ -56,7 +52,7 @@ TEST(CoreMeshTest, BoxGivesExactCellCountAndPerfectQuality) {
   EXPECT_EQ(r.removed_for_manifold, 0u);
   std::vector<uint32_t> quads = mesh::BoundaryQuads(r.mesh);
   EXPECT_EQ(quads.size() / 4, 6u * 64u);
-  ExpectClosedManifold(quads);
+  ExpectClosedManifold(r.mesh);
   std::vector<float> sj;
   quality::QualitySummary q = quality::Summarize(r.mesh, &sj);
   EXPECT_NEAR(q.min_scaled_jacobian, 1.0, 1e-12);
@@ -87,7 +83,7 @@ TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
   std::size_t n = 9;  // 3 coarse cells of 3 per axis
   EXPECT_EQ(r.mesh.HexCount(), n * n * n);
   EXPECT_EQ(r.mesh.NodeCount(), (n + 1) * (n + 1) * (n + 1));
-  ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+  ExpectClosedManifold(r.mesh);
 }
 
 TEST(CoreMeshTest, MixedLevelGridIsRefusedNotFaked) {
@@ -114,7 +110,7 @@ TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
     mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
     ASSERT_EQ(r.status, Status::kOk) << r.message;
     ASSERT_GT(r.mesh.HexCount(), 0u);
-    ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+    ExpectClosedManifold(r.mesh);
     // Every kept cell's corners are inside the union.
     for (std::size_t v = 0; v < r.mesh.NodeCount(); ++v) {
       geometry::Vec3 p{r.mesh.positions[3 * v], r.mesh.positions[3 * v + 1], r.mesh.positions[3 * v + 2]};

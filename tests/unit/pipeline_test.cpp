@@ -174,10 +174,28 @@ TEST(CliTest, ErrorsExitTwoAndWriteNothing) {
   FakeFs fs2;
   EXPECT_EQ(RunCommandLine({"none.stl", "-o", "x.vtk"}, fs2.Io()), 2);
   EXPECT_EQ(RunCommandLine({"none.stl"}, fs2.Io()), 2);
-  EXPECT_EQ(RunCommandLine({"a.stl", "-o", "x.vtk", "--stage", "bogus"}, fs2.Io()), 2);
-  EXPECT_EQ(RunCommandLine({"a.stl", "-o", "x.vtk", "--stage", "features"}, fs2.Io()), 2);
   EXPECT_EQ(RunCommandLine({"--help"}, fs2.Io()), 0);
   EXPECT_NE(fs2.out.find("--feature-angle"), std::string::npos);
+}
+
+// The stage name alone must give exit 2: the model is readable and meshes with a real stage.
+TEST(CliTest, UnknownOrNonMeshStageIsRejectedOnAReadableModel) {
+  FakeFs ok;
+  ok.files["box.stl"] = BoxStl();
+  ASSERT_EQ(RunCommandLine({"box.stl", "-o", "x.vtk", "--stage", "core", "--max-level", "1"}, ok.Io()),
+            0) << ok.err;
+  ASSERT_TRUE(ok.files.count("x.vtk"));
+  for (const char* stage : {"bogus", "features", "read"}) {
+    SCOPED_TRACE(stage);
+    FakeFs fs;
+    fs.files["box.stl"] = BoxStl();
+    EXPECT_EQ(RunCommandLine({"box.stl", "-o", "x.vtk", "--stage", stage, "--max-level", "1"}, fs.Io()),
+              2);
+    EXPECT_EQ(fs.err.rfind("hexmesh: error:", 0), 0u) << fs.err;
+    EXPECT_NE(fs.err.find("--stage"), std::string::npos) << fs.err;
+    EXPECT_NE(fs.err.find(stage), std::string::npos) << fs.err;
+    EXPECT_FALSE(fs.files.count("x.vtk"));
+  }
 }
 
 }  // namespace

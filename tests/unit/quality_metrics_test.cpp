@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "common/required_tool.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
 
@@ -414,7 +415,7 @@ TEST(HexQuality, MatchesVtkMeshQuality) {
   if (rc == -1 || !WIFEXITED(rc) || WEXITSTATUS(rc) == 77 ||
       WEXITSTATUS(rc) == 127) {
     fs::remove_all(dir);
-    GTEST_SKIP() << "python3 with vtk not available (" << cmd << ")";
+    HEX_REQUIRE_TOOL_OR_SKIP("python3 with vtk not available (" << cmd << ")");
   }
   ASSERT_EQ(WEXITSTATUS(rc), 0) << cmd;
   std::ifstream in(dir / "vtk.txt");
