@@ -1,8 +1,12 @@
 #!/usr/bin/python3
-"""CLI end-to-end checks: build/native/hexmesh on public models, judged by the independent
-judge (../shared/eval/judge.py), and on every file of ../shared/corpus/bad.
+"""CLI end-to-end checks: build/native/hexmesh on every public model at the default options,
+each mesh judged by the independent judge (../shared/eval/judge.py: a valid all-hex mesh,
+boundary a closed 2-manifold); and on every file of ../shared/corpus/bad, where the repaired
+files must mesh like the public model they came from.
 
-Prints 'N passed, M failed' and exits non-zero on any failure."""
+Prints 'N passed, M failed' and exits non-zero on any failure. HEXMESH_CLI_MODELS=a,b limits
+the public models (for a quick run); the default is all of them."""
+import concurrent.futures
 import json
 import os
 import subprocess
@@ -16,8 +20,21 @@ JUDGE = os.path.join(SHARED, "eval", "judge.py")
 PUBLIC = os.path.join(SHARED, "corpus", "public")
 BAD = os.path.join(SHARED, "corpus", "bad")
 
-# Judged models (small CAD parts; the judge costs ~7 s per 64k hexes).
-JUDGED = ["joint", "u_block", "fandisk"]
+# Every public model meshes at the default options and is judged (validity, without --stl);
+# these few are also judged against their STL (geometry; the judge costs ~7 s per 64k hexes).
+GEOMETRY_JUDGED = ["joint", "u_block", "fandisk"]
+# Meshes of a repaired or re-encoded bad file and of the public model it came from must agree
+# to these relative tolerances (the repair leaves the same solid; ASCII rounding is 1e-7).
+SAME_MODEL = {
+    "solid_header_binary_dragknob.stl": "dragknob",
+    "ascii_crlf_u_block.stl": "u_block",
+    "inverted_normals_spot.stl": "spot",
+    "degenerate_triangles_joint.stl": "joint",
+    "duplicate_facets_pinion.stl": "pinion",
+}
+HEX_COUNT_TOL = 0.005
+VOLUME_TOL = 0.01
+JOBS = 2
 
 # bad/README.md: reject (exit 2, message naming the problem) or repair (exit 0 + warnings).
 REJECT = {
@@ -57,41 +74,120 @@ def mesh(model, tmp, extra=()):
     return p, out, rep
 
 
-def judged_models(tmp):
-    for name in JUDGED:
-        stl = os.path.join(PUBLIC, name + ".stl")
-        p, out, rep = mesh(stl, tmp)
-        if p.returncode != 0:
-            check("mesh " + name, False, p.stderr)
-            continue
-        j = json.loads(subprocess.run(["/usr/bin/python3", JUDGE, out, "--stl", stl, "--samples", "4000"],
-                                      capture_output=True, text=True, timeout=600).stdout)
-        r = json.load(open(rep))
-        check("judge valid " + name, j["verdict"]["valid"], str(j["verdict"]["reasons"]))
-        check("no inverted " + name, j["scaled_jacobian"]["inverted"] == 0)
-        check("hex count agrees " + name, j["hexes"] == r["mesh"]["hexes"], "%s vs %s" % (j["hexes"], r["mesh"]["hexes"]))
-        check("min SJ agrees with judge " + name,
-              abs(j["scaled_jacobian"]["min"] - r["quality"]["min_scaled_jacobian"]) < 1e-6,
-              "%s vs %s" % (j["scaled_jacobian"]["min"], r["quality"]["min_scaled_jacobian"]))
-        print("   %s: %d hexes, SJ min %.3f mean %.3f, cond in [1,2] %.3f, hausdorff %.4f, volume err %.3f"
-              % (name, j["hexes"], j["scaled_jacobian"]["min"], j["scaled_jacobian"]["mean"],
-                 j["condition"]["frac_in_1_2"], j["geometry"]["hausdorff_rel"],
-                 j["geometry"]["volume_rel_error"]))
+def judge(mesh_path, stl=None, samples=2000):
+    """The judge's JSON for a mesh (with --strict; geometry too when `stl` is given)."""
+    args = ["/usr/bin/python3", JUDGE, mesh_path, "--strict", "--samples", str(samples)]
+    p = subprocess.run(args + (["--stl", stl] if stl else []), capture_output=True, text=True, timeout=900)
+    try:
+        j = json.loads(p.stdout)
+    except ValueError:
+        j = {"verdict": {"valid": False, "reasons": ["judge failed: " + p.stderr[-400:]]}}
+    j["exit"] = p.returncode
+    return j
 
 
-def bad_files(tmp):
+def mesh_and_judge(stl, tmp, with_geometry):
+    """Meshes `stl` at the default options and judges the mesh; (process, report, judge)."""
+    p, out, rep = mesh(stl, tmp)
+    if p.returncode != 0:
+        return p, None, None
+    r = json.load(open(rep))
+    j = judge(out, stl if with_geometry else None, 4000 if with_geometry else 2000)
+    os.remove(out)
+    return p, r, j
+
+
+def check_judged(name, p, r, j):
+    if p.returncode != 0:
+        check("mesh " + name + " at the defaults", False, "exit %d: %s" % (p.returncode, p.stderr[-600:]))
+        return False
+    check("mesh " + name + " at the defaults", r["mesh"]["hexes"] > 0, "no hexes")
+    check("judge valid (--strict) " + name, j["exit"] == 0 and j["verdict"]["valid"], str(j["verdict"]["reasons"]))
+    if "conformity" not in j:
+        return False
+    check("closed manifold boundary " + name, j["conformity"]["boundary_closed_2manifold"]
+          and j["conformity"]["boundary_nonmanifold_vertices"] == 0, str(j["conformity"]))
+    check("no inverted " + name, j["scaled_jacobian"]["inverted"] == 0)
+    check("hex count agrees " + name, j["hexes"] == r["mesh"]["hexes"], "%s vs %s" % (j["hexes"], r["mesh"]["hexes"]))
+    check("min SJ agrees with judge " + name,
+          abs(j["scaled_jacobian"]["min"] - r["quality"]["min_scaled_jacobian"]) < 1e-6,
+          "%s vs %s" % (j["scaled_jacobian"]["min"], r["quality"]["min_scaled_jacobian"]))
+    g = j.get("geometry", {})
+    print("   %s: %d hexes, SJ min %.3f mean %.3f, volume %.6g%s" % (
+        name, j["hexes"], j["scaled_jacobian"]["min"], j["scaled_jacobian"]["mean"], j["hex_volume"]["total"],
+        ", hausdorff %.4f, volume err %.3f" % (g["hausdorff_rel"], g["volume_rel_error"])
+        if "hausdorff_rel" in g else ""), flush=True)
+    return True
+
+
+def public_models(tmp):
+    """Every public model (or HEXMESH_CLI_MODELS) at the defaults, judged; returns
+    {name: (report, judge)} of those that meshed and were judged."""
+    names = sorted(f[:-4] for f in os.listdir(PUBLIC) if f.endswith(".stl"))
+    only = [n for n in os.environ.get("HEXMESH_CLI_MODELS", "").split(",") if n]
+    if only:
+        names = [n for n in names if n in only]
+    with concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
+        futures = [pool.submit(mesh_and_judge, os.path.join(PUBLIC, n + ".stl"), tmp, n in GEOMETRY_JUDGED)
+                   for n in names]
+        done = {}
+        for name, f in zip(names, futures):
+            p, r, j = f.result()
+            if check_judged(name, p, r, j):
+                done[name] = (r, j)
+    return done
+
+
+def same_model(bad_name, r, j, source):
+    """A repaired bad file's mesh against its source model's: hexes and volume agree."""
+    name = "%s meshes like %s" % (bad_name, source[0])
+    sr, sj = source[1]
+    hexes, shexes = r["mesh"]["hexes"], sr["mesh"]["hexes"]
+    check(name + ": hex count within %.1f%%" % (100 * HEX_COUNT_TOL),
+          abs(hexes - shexes) <= HEX_COUNT_TOL * shexes, "%d vs %d hexes" % (hexes, shexes))
+    vol, svol = j["hex_volume"]["total"], sj["hex_volume"]["total"]
+    check(name + ": volume within %.0f%%" % (100 * VOLUME_TOL), abs(vol - svol) <= VOLUME_TOL * abs(svol),
+          "%.6g vs %.6g" % (vol, svol))
+
+
+def bad_files(tmp, public):
     for name, needle in REJECT.items():
         p, out, _ = mesh(os.path.join(BAD, name), tmp)
         ok = (p.returncode == 2 and p.stderr.startswith("hexmesh: error:") and needle in p.stderr
               and not os.path.exists(out))
         check("reject " + name, ok, "exit %d, stderr %r" % (p.returncode, p.stderr))
-    for name, code in REPAIR.items():
-        p, out, rep = mesh(os.path.join(BAD, name), tmp)
-        if p.returncode != 0:
-            check("repair " + name, False, "exit %d: %s" % (p.returncode, p.stderr))
-            continue
-        codes = [w["code"] for w in json.load(open(rep))["warnings"]]
-        check("repair " + name, code is None or code in codes, "warnings %s" % codes)
+    with concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
+        futures = [pool.submit(repair_one, name, code, tmp) for name, code in REPAIR.items()]
+        for (name, code), f in zip(REPAIR.items(), futures):
+            p, r, j = f.result()
+            if p.returncode != 0:
+                check("repair " + name, False, "exit %d: %s" % (p.returncode, p.stderr))
+                continue
+            codes = [w["code"] for w in r["warnings"]]
+            check("repair " + name, code is None or code in codes, "warnings %s" % codes)
+            if j is None or not check_judged(name, p, r, j) or name not in SAME_MODEL:
+                continue
+            source = SAME_MODEL[name]
+            if source not in public:  # limited by HEXMESH_CLI_MODELS, or failed above
+                sp, sr, sj = mesh_and_judge(os.path.join(PUBLIC, source + ".stl"), tmp, False)
+                if sp.returncode == 0:
+                    public[source] = (sr, sj)
+            if source in public:
+                same_model(name, r, j, (source, public[source]))
+            else:
+                check(name + " has its source model " + source, False, "%s does not mesh" % source)
+
+
+def repair_one(name, code, tmp):
+    """Meshes a bad file that must be repaired or meshed with a warning; judges the mesh
+    unless the file is open (whether those should mesh at all is the app's issue 13 item)."""
+    p, out, rep = mesh(os.path.join(BAD, name), tmp)
+    if p.returncode != 0:
+        return p, None, None
+    r = json.load(open(rep))
+    j = judge(out) if code != "open_edges" else None
+    os.remove(out)
+    return p, r, j
 
 
 def options_and_usage(tmp):
@@ -149,8 +245,8 @@ def main():
         print("FAIL: %s not built (run tools/build)" % CLI)
         return 1
     with tempfile.TemporaryDirectory() as tmp:
-        judged_models(tmp)
-        bad_files(tmp)
+        public = public_models(tmp)
+        bad_files(tmp, public)
         options_and_usage(tmp)
         adaptive_grid_preview(tmp)
     passed = sum(results)
