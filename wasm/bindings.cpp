@@ -17,7 +17,13 @@
 //
 // JS names start with '_' (internal, wrapped by web/lib/hexmesher.js), as
 // STYLE.md asks.
+//
+// For tests: _liveHeapBytes() is the number of bytes the C++ side holds in
+// malloc'd blocks (new/delete go through malloc) right now, from dlmalloc's
+// mallinfo(). Unlike HEAP8.buffer.byteLength, which only grows and in large
+// steps, it falls back when memory is freed, so a leak shows as a difference.
 #include <emscripten/bind.h>
+#include <malloc.h>
 
 #include <map>
 #include <memory>
@@ -251,6 +257,9 @@ int RunCommandLine(val args, val io) {
   return 1;
 }
 
+/** Bytes in use in malloc'd blocks (dlmalloc mallinfo().uordblks), for leak tests. */
+double LiveHeapBytes() { return static_cast<double>(mallinfo().uordblks); }
+
 }  // namespace
 }  // namespace hex::wasm
 
@@ -273,4 +282,5 @@ EMSCRIPTEN_BINDINGS(hexmesh) {
   function("_exportMesh", &ExportMesh);
   function("_optionTable", &OptionTableOut);
   function("_runCommandLine", &RunCommandLine);
+  function("_liveHeapBytes", &LiveHeapBytes);
 }

@@ -208,16 +208,41 @@ test('cancel: progress returning false, and AbortSignal; then the same instance 
   assert.equal(again.report.mesh.hexes, ok.report.mesh.hexes);
 });
 
+/** Bytes the C++ side of an in-thread mesher holds in malloc'd blocks now
+    (wasm/bindings.cpp _liveHeapBytes, dlmalloc's mallinfo). */
+function liveHeapBytes(m) {
+  const module = m._backend._m;  // the in-thread backend's Emscripten module (tests only)
+  assert.equal(typeof module?._liveHeapBytes, 'function', 'the module exports _liveHeapBytes');
+  return module._liveHeapBytes();
+}
+
 test('no heap growth across 20 runs on one instance', async () => {
   const stl = bytesOf(path.join(PUBLIC_DIR, 'sphere.stl'));
   const first = await mesher.mesh(stl, { options: FAST, stage: LAST });
   const warm = await mesher.memoryBytes();
+  const live = liveHeapBytes(mesher);
+  assert.ok(live > 0);
   for (let i = 0; i < 20; ++i) {
     const r = await mesher.mesh(i % 2 ? stl : bytesOf(SMALL), { options: FAST, stage: LAST });
     assert.ok(r.report.mesh.hexes > 0);
     if (i % 2) assert.equal(r.report.mesh.hexes, first.report.mesh.hexes);
   }
+  // The last run was the sphere again, so the session holds what it held after the first:
+  // the C++ side must be back to the same live byte count, exactly.
+  assert.equal(liveHeapBytes(mesher), live, 'C++ live heap bytes after 20 runs vs after the first');
   assert.equal(await mesher.memoryBytes(), warm, 'wasm heap grew after the warm-up run');
+});
+
+test('a disposed session frees what it held', async () => {
+  const m = await createHexMesher({ inWorker: false });
+  const empty = liveHeapBytes(m);
+  await m.mesh(bytesOf(SMALL), { options: FAST, stage: LAST });
+  const full = liveHeapBytes(m);
+  assert.ok(full > empty + 100000, `a meshed session holds its results (${empty} -> ${full} bytes)`);
+  const module = m._backend._m;
+  m.dispose();
+  const left = module._liveHeapBytes();
+  assert.ok(left <= empty, `after dispose ${left} bytes are live, ${empty} before the run`);
 });
 
 test('dispose: later calls reject with disposed', async () => {
