@@ -10,7 +10,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { test } from 'node:test';
 
-import { BAD_DIR, PUBLIC_DIR, ROOT, WASM_MODULE, requireFile } from './helpers.mjs';
+import { BAD_DIR, PUBLIC_DIR, ROOT, WASM_MODULE, requireFile, skipUnlessCi } from './helpers.mjs';
 
 const TYPES = { '.js': 'text/javascript', '.mjs': 'text/javascript', '.wasm': 'application/wasm',
                 '.html': 'text/html', '.stl': 'application/octet-stream' };
@@ -83,7 +83,7 @@ test('createHexMesher() in Chromium: module worker, errors, abort', async (t) =>
   try {
     ({ chromium } = await import('playwright-core'));
   } catch {
-    t.skip('playwright-core is not installed (npm ci)');
+    skipUnlessCi(t, 'playwright-core is not installed (npm ci)');
     return;
   }
   const server = await serve();

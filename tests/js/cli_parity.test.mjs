@@ -2,6 +2,9 @@
 // same results: on every public model the same report (node and hex counts exactly,
 // quality figures to 1e-9; only stage timings may differ) and byte-identical mesh files;
 // on every bad file the same exit code and the same messages.
+// Every public model must mesh (exit 0) on both sides: a failure on either side fails the
+// test, whatever the other side did. A bad file must be rejected (exit 2) or meshed (exit 0)
+// as ../shared/corpus/bad/README.md says; exit 1 (internal error) or a signal fails.
 // The models run at the default options (about 1.5 min on 2 cores); HEXMESH_PARITY_ARGS
 // adds options (e.g. "--max-level 1" for a quick run).
 import assert from 'node:assert/strict';
@@ -36,6 +39,16 @@ async function runBoth(stl, dir) {
   return { native, wasm, outs };
 }
 
+/** Bad files the README says to reject (exit 2); the others are meshed (0) or, for the open
+    models, may be rejected with a clear message (2). */
+const BAD_REJECTED = ['empty.stl', 'truncated_binary_anchor.stl', 'nan_coords_cube.stl'];
+const BAD_MAY_REJECT = ['open_holes_elephant.stl', 'open_teapot.stl'];
+
+function expectedBadExits(name) {
+  if (BAD_REJECTED.includes(name)) return [2];
+  return BAD_MAY_REJECT.includes(name) ? [0, 2] : [0];
+}
+
 function readIfExists(p) {
   return fs.existsSync(p) ? fs.readFileSync(p) : null;
 }
@@ -46,9 +59,9 @@ test('WASM and native CLI agree on every public model', async (t) => {
   for (const stl of stlFiles(PUBLIC_DIR)) {
     await t.test(path.basename(stl), async () => {
       const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
-      assert.equal(wasm.code, native.code, `exit codes; wasm stderr:\n${wasm.stderr}`);
+      assert.equal(native.code, 0, `native CLI failed:\n${native.stderr}`);
+      assert.equal(wasm.code, 0, `WASM CLI failed:\n${wasm.stderr}`);
       assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
-      if (native.code !== 0) return;
       const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
       const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
       assert.ok(rn.mesh && rn.mesh.hexes > 0, 'native produced a mesh');
@@ -68,17 +81,24 @@ test('WASM and native CLI agree on every bad file (message and exit code)', asyn
   for (const stl of stlFiles(BAD_DIR)) {
     await t.test(path.basename(stl), async () => {
       const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
+      const expected = expectedBadExits(path.basename(stl));
+      assert.ok(expected.includes(native.code), `native exit ${native.code}, expected ${expected}:\n${native.stderr}`);
+      assert.ok(expected.includes(wasm.code), `WASM exit ${wasm.code}, expected ${expected}:\n${wasm.stderr}`);
       assert.equal(wasm.code, native.code, `exit codes; wasm stderr:\n${wasm.stderr}`);
       assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
       assert.equal(wasm.stdout, native.stdout);
       if (native.code !== 0) {
         assert.match(native.stderr, /hexmesh: error: /);
+        assert.equal(readIfExists(outs.native.mesh), null, 'no native output file after an error');
         assert.equal(readIfExists(outs.wasm.mesh), null, 'no output file after an error');
         return;
       }
       const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
       const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
+      assert.ok(rn.mesh && rn.mesh.hexes > 0, 'native produced a mesh');
       assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
+      assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
+                'mesh files are byte-identical');
     });
   }
   fs.rmSync(dir, { recursive: true, force: true });

@@ -23,6 +23,18 @@ export function stlFiles(dir) {
       .map((f) => path.join(dir, f));
 }
 
+/** True when the environment variable CI is set to anything but "", "0" or "false". */
+export const IN_CI = !['', '0', 'false'].includes(process.env.CI ?? '');
+
+/**
+ * A tool the test needs is missing: skips the node:test context `t` outside CI, throws in
+ * CI (tools/bootstrap installs every tool there, so a missing one is a failure).
+ */
+export function skipUnlessCi(t, message) {
+  if (IN_CI) throw new Error(`required in CI (tools/bootstrap installs it): ${message}`);
+  t.skip(`${message} (skipped: CI is not set; in CI this fails)`);
+}
+
 /** Fails with a message saying how to build what is missing. */
 export function requireFile(p, how) {
   if (!fs.existsSync(p)) throw new Error(`${p} is missing: ${how}`);
