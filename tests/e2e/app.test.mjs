@@ -243,9 +243,9 @@ async function runTests() {
     check(web === native.mesh.hexes, `web hex-count ${web} != native CLI ${native.mesh.hexes}`);
     const sjText = await page.getByTestId('min-scaled-jacobian').textContent();
     const nq = native.quality && native.quality.min_scaled_jacobian;
-    if (Number.isFinite(nq)) {
-      check(Math.abs(Number(sjText) - nq) < 1e-3, `min SJ web ${sjText} vs native ${nq}`);
-    }
+    check(Number.isFinite(nq), `native report has no quality.min_scaled_jacobian (${JSON.stringify(native.quality)})`);
+    check(sjText.trim() !== '' && Number.isFinite(Number(sjText)), `web min SJ is '${sjText}', not a number`);
+    check(Math.abs(Number(sjText) - nq) < 1e-3, `min SJ web ${sjText} vs native ${nq}`);
     await waitViews();
     await shot('file_input');
   });
@@ -291,12 +291,20 @@ async function runTests() {
     check(half.faceCount > 0, 'clipped view has no faces');
     await shot('clip_x');
     await page.check('input[name=clip-axis][value="2"]');
-    await page.fill('#clip-pos', '250');
-    await page.dispatchEvent('#clip-pos', 'input');
-    await waitViews();
-    const quarter = await page.evaluate((s) => window.__hexmesh.builds()[s], top);
-    check(quarter.shownCells < half.shownCells + full.shownCells && quarter.shownCells !== half.shownCells,
-      `moving the z slider did not change the shown cells (${quarter.shownCells})`);
+    // Moving the plane along z keeps one side: the shown count must change strictly
+    // monotonically (all up or all down) and stay strictly between 0 and the whole mesh.
+    const alongZ = [];
+    for (const pos of ['750', '500', '250']) {
+      await page.fill('#clip-pos', pos);
+      await page.dispatchEvent('#clip-pos', 'input');
+      await waitViews();
+      alongZ.push((await page.evaluate((s) => window.__hexmesh.builds()[s], top)).shownCells);
+    }
+    const quarter = { shownCells: alongZ[2] };
+    const up = alongZ[0] < alongZ[1] && alongZ[1] < alongZ[2];
+    const down = alongZ[0] > alongZ[1] && alongZ[1] > alongZ[2];
+    check((up || down) && alongZ.every((c) => c > 0 && c < full.shownCells),
+      `z clip at 75/50/25% showed ${alongZ.join('/')} of ${full.shownCells} cells (not strictly monotone inside (0, all))`);
     await page.check('#clip-flip');
     await waitViews();
     const flipped = await page.evaluate((s) => window.__hexmesh.builds()[s], top);
@@ -307,7 +315,21 @@ async function runTests() {
     await page.check('#filter-on');
     await waitViews();
     const filtered = await page.evaluate((s) => window.__hexmesh.builds()[s], top);
-    check(filtered.shownCells <= full.shownCells, 'filter shows more cells than the mesh has');
+    // The default threshold 0.5 is a bin edge of the report's 20-bin histogram over [-1, 1]:
+    // the cells below it are the first 15 bins, counted by the native CLI on the same model.
+    check(Number(await page.locator('#filter-sj').inputValue()) === 0.5, 'filter threshold is not 0.5');
+    const hist = native && native.output_stage === top && native.quality && native.quality.sj_histogram;
+    check(Array.isArray(hist) && hist.length === 20,
+      `no native ${top} sj_histogram to compare the filter with (native output_stage ${native && native.output_stage})`);
+    const below = hist.slice(0, 15).reduce((a, b) => a + b, 0);
+    check(filtered.shownCells === below,
+      `filter 'SJ < 0.5' shows ${filtered.shownCells} of ${full.shownCells} cells; the native report has ${below} below 0.5`);
+    // Every scaled Jacobian is <= 1, so a threshold above 1 must show the whole mesh.
+    await page.evaluate(() => window.__hexmesh._viewer.setFilter({ on: true, maxSj: 1.01 }));
+    await waitViews();
+    const all = await page.evaluate((s) => window.__hexmesh.builds()[s], top);
+    check(all.shownCells === full.shownCells, `filter 'SJ < 1.01' shows ${all.shownCells} of ${full.shownCells} cells`);
+    await page.evaluate(() => window.__hexmesh._viewer.setFilter({ on: true, maxSj: 0.5 }));
     await page.selectOption('#colour-mode', 'level');
     await waitViews();
     check(/Refinement level/.test(await page.locator('#legend').textContent()), 'no level legend');
@@ -354,31 +376,56 @@ async function runTests() {
     const orig = await first.inputValue();
     await first.fill('-1e9');
     const invalid = await first.evaluate((el) => !el.checkValidity());
-    const maxAttr = await first.getAttribute('min');
-    check(invalid || maxAttr === null, 'out-of-range value accepted by the form');
-    if (invalid) {
-      const n = await runs();
-      await page.click('#remesh');
-      const st = await waitSettled(n);
-      check(/^error: /.test(st), `invalid parameter not refused: status '${st}'`);
-    }
-    await first.fill(orig);
-    const n = await runs();
+    check(invalid, `out-of-range value -1e9 accepted by the form field ${await first.getAttribute('id')}`);
+    let n = await runs();
     await page.click('#remesh');
-    const st = await waitSettled(n);
+    let st = await waitSettled(n);
+    check(/^error: /.test(st), `invalid parameter not refused: status '${st}'`);
+    await first.fill(orig);
+    // The level range: max-level above the core's limit is refused by the form.
+    const level = page.locator('#opt-max-level');
+    const levelOrig = await level.inputValue();
+    await level.fill('99');
+    await level.dispatchEvent('input');
+    check(await level.evaluate((el) => !el.checkValidity()), 'max-level 99 accepted by the form');
+    n = await runs();
+    await page.click('#remesh');
+    st = await waitSettled(n);
+    check(/^error: .*max-level/.test(st), `max-level 99 not refused, naming the field: status '${st}'`);
+    await level.fill(levelOrig);
+    await level.dispatchEvent('input');
+    n = await runs();
+    await page.click('#remesh');
+    st = await waitSettled(n);
     check(st === 'done', `re-mesh with defaults: status '${st}'`);
     await page.locator('#params-card summary').click();
   });
 
+  // A run far too long to finish before the click (max-level 3 on the big model, ~90 s), so
+  // the cancel must land while it meshes and the page must say 'cancelled'.
   await test('cancel_then_remesh', async () => {
+    await page.evaluate(() => { document.getElementById('params-card').open = true; });
+    const level = page.locator('#opt-max-level');
+    const levelOrig = await level.inputValue();
+    await level.fill('3');
+    await level.dispatchEvent('input');
     const n = await runs();
+    const t0 = Date.now();
     await page.getByTestId('file-input').setInputFiles(BIG_MODEL);
     await page.waitForFunction(() => /meshing/.test(window.__hexmesh.status), null, { timeout: 30000 });
     await page.click('#cancel');
-    const st = await waitSettled(n);
-    check(st === 'cancelled' || st === 'done', `after cancel: status '${st}'`);
+    const st = await waitSettled(n, 60000);
+    check(st === 'cancelled', `after cancel: status '${st}'`);
+    check(Date.now() - t0 < 30000, `cancel took ${((Date.now() - t0) / 1000).toFixed(1)} s to settle`);
+    await level.fill(levelOrig);
+    await level.dispatchEvent('input');
+    await page.evaluate(() => { document.getElementById('params-card').open = false; });
     const st2 = await meshFile(MODEL);
     check(st2 === 'done', `mesh after cancel: status '${st2}'`);
+    if (native) {
+      const web = Number(await page.getByTestId('hex-count').textContent());
+      check(web === native.mesh.hexes, `after the cancel: ${web} != native ${native.mesh.hexes}`);
+    }
   });
 
   // Own browser with GPU compositing (SwiftShader through ANGLE): with --disable-gpu the
