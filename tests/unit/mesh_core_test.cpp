@@ -1,9 +1,11 @@
 #include <gtest/gtest.h>
 
-#include <map>
+#include <algorithm>
+#include <cmath>
 #include <set>
 #include <random>
 
+#include "common/mesh_checks.h"
 #include "common/shapes.h"
 #include "common/surface_builder.h"
 #include "core/geometry/bvh.h"
@@ -19,15 +21,11 @@ namespace {
 
 using testing::BoundsOf;
 
-/** Every boundary edge is used by exactly two boundary quads, once in each direction. */
-void ExpectClosedManifold(const std::vector<uint32_t>& quads) {
-  std::map<std::pair<uint32_t, uint32_t>, int> directed;
-  for (std::size_t q = 0; q < quads.size() / 4; ++q)
-    for (int k = 0; k < 4; ++k) ++directed[{quads[4 * q + k], quads[4 * q + (k + 1) % 4]}];
-  for (const auto& [e, n] : directed) {
-    ASSERT_EQ(n, 1) << "directed edge " << e.first << "-" << e.second;
-    ASSERT_EQ(directed.count({e.second, e.first}), 1u) << "edge used once";
-  }
+/** The core's boundary is a closed, oriented 2-manifold (edges and vertices), and
+    mesh::BoundaryQuads finds the same boundary as the independent check. */
+void ExpectClosedManifold(const HexMesh& m) {
+  EXPECT_TRUE(testing::IsClosedManifold(m));
+  EXPECT_EQ(mesh::BoundaryQuads(m).size() / 4, testing::CheckBoundary(m).boundary_quads);
 }
 
 TEST(GridTest, CoarseGridCoversBoxWithMargin) {
@@ -58,7 +56,7 @@ TEST(CoreMeshTest, BoxGivesExactCellCountAndPerfectQuality) {
   EXPECT_EQ(r.removed_for_manifold, 0u);
   std::vector<uint32_t> quads = mesh::BoundaryQuads(r.mesh);
   EXPECT_EQ(quads.size() / 4, 6u * 64u);
-  ExpectClosedManifold(quads);
+  ExpectClosedManifold(r.mesh);
   std::vector<float> sj;
   quality::QualitySummary q = quality::Summarize(r.mesh, &sj);
   EXPECT_NEAR(q.min_scaled_jacobian, 1.0, 1e-12);
@@ -89,7 +87,7 @@ TEST(CoreMeshTest, GridMeshIsTheWholeLattice) {
   std::size_t n = 9;  // 3 coarse cells of 3 per axis
   EXPECT_EQ(r.mesh.HexCount(), n * n * n);
   EXPECT_EQ(r.mesh.NodeCount(), (n + 1) * (n + 1) * (n + 1));
-  ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+  ExpectClosedManifold(r.mesh);
 }
 
 // The core of a mixed-level grid: the transition elements are classified like any cell, the
@@ -110,14 +108,14 @@ TEST(CoreMeshTest, AdaptiveGridCoreIsManifoldAndHonoursTheMargin) {
   ASSERT_EQ(r0.status, Status::kOk) << r0.message;
   std::set<int> levels(r0.mesh.level.begin(), r0.mesh.level.end());
   EXPECT_GE(levels.size(), 2u);
-  ExpectClosedManifold(mesh::BoundaryQuads(r0.mesh));
+  ExpectClosedManifold(r0.mesh);
   mesh::CoreOptions o;
   o.margin = 0.3;
   mesh::CoreResult r1 = mesh::ExtractCore(c.mesh, s, bvh, o);
   ASSERT_EQ(r1.status, Status::kOk) << r1.message;
   EXPECT_GT(r1.removed_for_margin, 0u);
   EXPECT_LT(r1.mesh.HexCount(), r0.mesh.HexCount());
-  ExpectClosedManifold(mesh::BoundaryQuads(r1.mesh));
+  ExpectClosedManifold(r1.mesh);
   // Every kept cell's nodes are at least margin x its size from the surface.
   for (std::size_t h = 0; h < r1.mesh.HexCount(); ++h) {
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
@@ -150,7 +148,7 @@ TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
     mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
     ASSERT_EQ(r.status, Status::kOk) << r.message;
     ASSERT_GT(r.mesh.HexCount(), 0u);
-    ExpectClosedManifold(mesh::BoundaryQuads(r.mesh));
+    ExpectClosedManifold(r.mesh);
     // Every kept cell's corners are inside the union.
     for (std::size_t v = 0; v < r.mesh.NodeCount(); ++v) {
       geometry::Vec3 p{r.mesh.positions[3 * v], r.mesh.positions[3 * v + 1], r.mesh.positions[3 * v + 2]};
