@@ -101,7 +101,8 @@ inline val FeaturesOut(const pipeline::FeatureView& f) {
 
 /// MeshArrays: {positions 3N, hexes 8H (VTK order), boundaryQuads 4Q (outward),
 /// level H, origin H, scaledJacobian H (empty when the stage computed no
-/// quality)}.
+/// quality), template H (3-refinement template of the grid leaf: 0 zero, 1 node,
+/// 2 edge, 3 face; empty when unknown)}.
 inline val MeshOut(const HexMesh& m,
                    const std::vector<uint32_t>& boundary_quads) {
   val o = val::object();
@@ -111,6 +112,7 @@ inline val MeshOut(const HexMesh& m,
   o.set("level", CopyOut(m.level));
   o.set("origin", CopyOut(m.origin));
   o.set("scaledJacobian", CopyOut(m.quality));
+  o.set("template", CopyOut(m.templ));
   return o;
 }
 

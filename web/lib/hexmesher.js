@@ -39,6 +39,7 @@ const DEFAULT_MODULE_URL = new URL('../../build/wasm/hexmesh.mjs', import.meta.u
  * @property {Uint8Array} level             #H refinement level
  * @property {Uint8Array} origin            #H 0 grid, 1 core, 2 buffer
  * @property {Float32Array} scaledJacobian  #H scaled Jacobian (empty when not computed)
+ * @property {Uint8Array} template          #H 3-refinement template (0 zero, 1 node, 2 edge, 3 face)
  */
 /**
  * @typedef {object} FeatureArrays
