@@ -129,6 +129,13 @@ inline val OptionTableOut() {
     o.set("help", std::string(info.help));
     o.set("usedBy", std::string(info.used_by));
     o.set("default", defaults[std::string(info.name)]);
+    double lo = 0, hi = 0;
+    std::string range;  // the core's own range, so the web form refuses what SetOption does
+    if (pipeline::OptionRange(info.name, &lo, &hi, &range)) {
+      o.set("min", lo);
+      o.set("max", hi);
+      o.set("range", range);
+    }
     arr.call<void>("push", o);
   }
   return arr;

@@ -70,7 +70,7 @@ void LoadCorners(const uint8_t* facet, float* out) {
 std::string TooLargeMessage(uint64_t count, std::size_t limit) {
   return "STL has " + std::to_string(count) +
          " triangles, more than the limit of " + std::to_string(limit) +
-         " (StlReadOptions::max_triangles)";
+         " (option --max-triangles)";
 }
 
 std::string NonFiniteMessage(std::size_t triangle, int vertex) {

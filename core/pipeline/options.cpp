@@ -115,6 +115,19 @@ Status SetOption(MeshOptions& options, const std::string& name, const std::strin
   return Status::kInternal;
 }
 
+bool OptionRange(const std::string& name, double* lo, double* hi, std::string* text) {
+  const OptionInfo* info = FindOption(name);
+  if (!info) return false;
+  for (const Field& f : Fields()) {
+    if (info->name != std::string(f.name)) continue;
+    *lo = f.lo;
+    *hi = f.hi;
+    *text = Range(f);
+    return true;
+  }
+  return false;
+}
+
 Status ValidateOptions(const MeshOptions& options, std::string* message) {
   for (const Field& f : Fields()) {
     double v = f.i ? options.*(f.i) : options.*(f.d);

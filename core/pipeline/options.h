@@ -40,6 +40,11 @@ const std::vector<OptionInfo>& OptionTable();
 Status SetOption(MeshOptions& options, const std::string& name, const std::string& value,
                  std::string* message);
 
+/// The allowed range of numeric option `name` (CLI or JS spelling), inclusive, and its
+/// text as SetOption's message writes it ("[1, 2000000000]"). False for unknown or JSON
+/// options. The web form checks values against it, so it refuses what the core refuses.
+bool OptionRange(const std::string& name, double* lo, double* hi, std::string* text);
+
 /// Checks every field's range (used after building options in code).
 Status ValidateOptions(const MeshOptions& options, std::string* message);
 

@@ -14,6 +14,8 @@
 #include "core/grid/refine.h"
 #include "core/io/stl.h"
 #include "core/mesh/core_mesh.h"
+#include "core/mesh/mesh_stats.h"
+#include "core/pipeline/memory.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
 #include "core/util/json.h"
@@ -182,6 +184,10 @@ field::FieldOptions MakeFieldOptions(const MeshOptions& o) {
 }
 
 Status RunGrid(State& s, const ProgressFn& progress) {
+  // Memory first (memory.h): a run the heap cannot hold stops before anything is allocated.
+  double coarse_estimate = grid::CoarseCellCount(s.stats.bbox, CoarseSize(s.options, s.stats.bbox));
+  Status memory = CheckGridMemory(coarse_estimate, s.options, AvailableBytes(), &s.message);
+  if (memory != Status::kOk) return memory;
   field::FieldOptions fo = MakeFieldOptions(s.options);
   field::FieldResult fr = field::BuildRefinementField(
       s.surface, s.features, *s.bvh, fo, StageSpan(progress, Stage::kGrid, 0, 0.3));
@@ -230,6 +236,18 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   return Status::kOk;
 }
 
+/** Advice when no cell is inside: finer cells, through the option that is the limit. */
+std::string EmptyCoreAdvice(const State& s) {
+  bool budget = false;
+  for (const Warning& w : s.warnings[2]) budget = budget || w.code == "max_cells";
+  if (budget || s.grid_info.level >= s.options.max_level)
+    return budget ? "raise --max-cells (the cell budget stopped refinement at level " +
+                        std::to_string(s.grid_info.level) + ") or give a smaller --size"
+                  : "raise --max-level (now " + std::to_string(s.options.max_level) +
+                        ") or give a smaller --size";
+  return "give a smaller --size";
+}
+
 Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreResult cr = mesh::ExtractCore(s.grid, s.surface, *s.bvh, StageSpan(progress, Stage::kCore, 0, 1));
   if (cr.status != Status::kOk) {
@@ -239,10 +257,19 @@ Status RunCore(State& s, const ProgressFn& progress) {
     if (cr.status == Status::kEmptyInput && !(s.stats.volume > 1e-9 * scale * scale * scale)) {
       s.message = "the surface encloses no volume (" + std::to_string(s.stats.volume) +
                   "): a flat or open sheet has no inside to mesh";
+    } else if (cr.status == Status::kEmptyInput) {
+      s.message = "no grid cell lies inside the solid: the cells are too coarse for this "
+                  "model; " + EmptyCoreAdvice(s);
     }
     return cr.status;
   }
   s.core_info = {cr.inside_cells, cr.removed_for_manifold};
+  // What the core lost of the solid (mesh_stats.h): pieces and volume, warned when fragmented.
+  mesh::CoreStats cs = mesh::MeasureCore(cr.mesh, s.surface, s.stats.volume);
+  s.core_info.pieces = cs.pieces;
+  s.core_info.bodies = cs.bodies;
+  s.core_info.volume_fraction = cs.volume_fraction;
+  if (mesh::Fragmented(cs)) cr.warnings.push_back(mesh::FragmentationWarning(cs, s.stats.open_edges));
   s.meshes[3] = std::move(cr.mesh);
   s.warnings[3] = std::move(cr.warnings);
   return Status::kOk;
@@ -261,8 +288,9 @@ Status RunOne(State& s, Stage st, const ProgressFn& progress) {
     s.message = std::string("stage '") + StageName(st) + "' is not implemented in this build";
     return Status::kNotImplemented;
   } catch (const std::bad_alloc&) {
-    s.message = std::string("out of memory in stage '") + StageName(st) +
-                "' (lower --max-level or --max-cells)";
+    s.message = std::string("ran out of memory in stage '") + StageName(st) +
+                "': lower --max-cells or --max-level";
+    return Status::kTooLarge;
   } catch (const std::exception& e) {
     s.message = std::string("internal error in stage '") + StageName(st) + "': " + e.what();
   }

@@ -104,6 +104,9 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     w.Key("core").BeginObject();
     w.Key("inside_cells").Int(s.core_info.inside_cells);
     w.Key("removed_for_manifold").Int(s.core_info.removed_for_manifold);
+    w.Key("pieces").Int(s.core_info.pieces);
+    w.Key("bodies").Int(s.core_info.bodies);
+    w.Key("volume_fraction").Number(s.core_info.volume_fraction);
     w.EndObject();
   }
 }

@@ -1,0 +1,114 @@
+#include "core/pipeline/memory.h"
+
+#include <cmath>
+#include <cstdio>
+
+#if defined(__EMSCRIPTEN__)
+#include <emscripten/heap.h>
+#elif defined(__unix__) || defined(__APPLE__)
+#include <unistd.h>
+#endif
+
+namespace hex::pipeline {
+namespace {
+
+// Peak resident bytes per grid cell, from /usr/bin/time -v on the native CLI and the WASM
+// heap size after a run (README, "Memory"). The WASM build uses 32-bit pointers and
+// size_t, so its figures are smaller.
+#if defined(__EMSCRIPTEN__)
+constexpr double kGridBytesPerCell = 150;
+constexpr double kCoreBytesPerCell = 200;
+#else
+constexpr double kGridBytesPerCell = 200;
+constexpr double kCoreBytesPerCell = 260;
+#endif
+constexpr double kFixedBytes = 64.0 * 1024 * 1024;  ///< code, stack, small tables, the report
+
+/** "5.1 GB": bytes in decimal gigabytes with two significant digits (MB below 1 GB). */
+std::string Gigabytes(double bytes) {
+  char buf[32];
+  if (bytes >= 1e9) {
+    std::snprintf(buf, sizeof buf, "%.1f GB", bytes / 1e9);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.0f MB", bytes / 1e6);
+  }
+  return buf;
+}
+
+/** n rounded down to two significant digits ("9300000"), so advice is a round figure. */
+long long RoundDown2(double n) {
+  if (n < 100) return static_cast<long long>(std::floor(n));
+  double scale = std::pow(10.0, std::floor(std::log10(n)) - 1);
+  return static_cast<long long>(std::floor(n / scale) * scale);
+}
+
+const char* Where() {
+#if defined(__EMSCRIPTEN__)
+  return "the WebAssembly heap";
+#else
+  return "this machine's memory";
+#endif
+}
+
+/** Deepest level (<= max_level) whose uniform grid stays within `limit` cells. */
+int LevelWithin(double coarse_cells, int max_level, double limit) {
+  int level = 0;
+  for (double c = coarse_cells; level < max_level && c * 27 <= limit; c *= 27) ++level;
+  return level;
+}
+
+}  // namespace
+
+double BytesPerCell(Stage stage) {
+  return stage == Stage::kGrid ? kGridBytesPerCell : kCoreBytesPerCell;
+}
+
+double EstimateBytes(double cells, Stage stage) {
+  return kFixedBytes + cells * BytesPerCell(stage);
+}
+
+double AvailableBytes() {
+#if defined(__EMSCRIPTEN__)
+  // 4 GiB of address space; keep a quarter for the input, the BVH, the results copied out
+  // and allocator fragmentation (a run was seen to fail at 2.5 GB of a 4 GB heap).
+  return 0.75 * static_cast<double>(emscripten_get_heap_max());
+#elif defined(_SC_PHYS_PAGES) && defined(_SC_PAGESIZE)
+  return static_cast<double>(sysconf(_SC_PHYS_PAGES)) * static_cast<double>(sysconf(_SC_PAGESIZE));
+#else
+  return 16e9;
+#endif
+}
+
+double MaxGridCells(double coarse_cells, const MeshOptions& o) {
+  return coarse_cells * std::pow(27.0, LevelWithin(coarse_cells, o.max_level, o.max_cells));
+}
+
+Status CheckGridMemory(double coarse_cells, const MeshOptions& o, double available,
+                       std::string* message) {
+  // A coarse grid over the budget is refused by the grid stage's own budget check.
+  if (coarse_cells > o.max_cells) return Status::kOk;
+  const double cells = MaxGridCells(coarse_cells, o);
+  const double need = EstimateBytes(cells, Stage::kCore);
+  if (need <= available) return Status::kOk;
+  const double fit = (available - kFixedBytes) / BytesPerCell(Stage::kCore);
+  // The budget is what stops refinement when --max-level would allow one more level.
+  const bool by_budget = LevelWithin(coarse_cells, o.max_level, o.max_cells) < o.max_level;
+  const int level = LevelWithin(coarse_cells, o.max_level, fit);
+  std::string advice;
+  if (fit < coarse_cells) {
+    advice = "use a larger --size";
+  } else if (by_budget) {
+    advice = "lower --max-cells to " + std::to_string(RoundDown2(fit)) + " or less";
+  } else {
+    advice = "lower --max-level to " + std::to_string(level) + " or --max-cells to " +
+             std::to_string(RoundDown2(fit));
+  }
+  *message = "this run may need about " + Gigabytes(need) + " of memory (up to " +
+             std::to_string(static_cast<long long>(cells)) + " grid cells at about " +
+             std::to_string(static_cast<int>(BytesPerCell(Stage::kCore))) +
+             " bytes each), more than the " + Gigabytes(available) + " this build can use (" +
+             Where() + "); " + advice;
+  return Status::kTooLarge;
+}
+
+}  // namespace hex::pipeline
