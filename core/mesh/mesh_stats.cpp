@@ -161,4 +161,15 @@ Warning FragmentationWarning(const CoreStats& c, std::size_t open_edges) {
   return {"core_fragmented", m};
 }
 
+std::string OpenSurfaceRejection(const CoreStats& c, std::size_t open_edges) {
+  const int percent = static_cast<int>(std::lround(100 * c.volume_fraction));
+  return "the surface is open (" + std::to_string(open_edges) +
+         " open edges) and its inside cannot be decided: the cells where the generalised "
+         "winding number says \"inside\" form " + std::to_string(c.pieces) +
+         (c.pieces == 1 ? " piece" : " scattered pieces") + " holding " +
+         std::to_string(percent) +
+         "% of the volume the surface encloses, so the holes are too large to see "
+         "through. Close the holes (fill them in a mesh editor) and mesh again";
+}
+
 }  // namespace hex::mesh

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstddef>
+#include <string>
 
 #include "core/types.h"
 
@@ -47,5 +48,9 @@ inline constexpr double kMinVolumeFraction = 0.5;
 /// (finer cells: --max-level, --size, --max-cells; for an open surface, closing its holes).
 /// `open_edges` is SurfaceStats::open_edges.
 Warning FragmentationWarning(const CoreStats& c, std::size_t open_edges);
+
+/// The message that rejects an open surface whose core is fragmented: the generalised
+/// winding number could not decide inside from outside through the holes.
+std::string OpenSurfaceRejection(const CoreStats& c, std::size_t open_edges);
 
 }  // namespace hex::mesh

@@ -1,5 +1,6 @@
 #include "core/pipeline/memory.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -12,15 +13,17 @@
 namespace hex::pipeline {
 namespace {
 
-// Peak resident bytes per grid cell, from /usr/bin/time -v on the native CLI and the WASM
-// heap size after a run (README, "Memory"). The WASM build uses 32-bit pointers and
-// size_t, so its figures are smaller.
+// Peak bytes per grid cell and per core hex of a run through the core stage. Native: peak
+// RSS (/usr/bin/time -v) of the CLI on a sphere (4.17M grid cells, 2.04M core hexes,
+// 701 MiB) and a plate (0.85M cells, 0.75M core hexes, 215 MiB), fitted as a * cells +
+// b * core: a = 67, b = 224, rounded up. WebAssembly: 32-bit pointers and size_t make the
+// arrays smaller; measured as the heap size after the same kind of runs (README, "Memory").
 #if defined(__EMSCRIPTEN__)
-constexpr double kGridBytesPerCell = 150;
-constexpr double kCoreBytesPerCell = 200;
+constexpr CellCost kGridCost = {60, 0};
+constexpr CellCost kCoreCost = {60, 190};
 #else
-constexpr double kGridBytesPerCell = 200;
-constexpr double kCoreBytesPerCell = 260;
+constexpr CellCost kGridCost = {70, 0};
+constexpr CellCost kCoreCost = {70, 230};
 #endif
 constexpr double kFixedBytes = 64.0 * 1024 * 1024;  ///< code, stack, small tables, the report
 
@@ -59,12 +62,12 @@ int LevelWithin(double coarse_cells, int max_level, double limit) {
 
 }  // namespace
 
-double BytesPerCell(Stage stage) {
-  return stage == Stage::kGrid ? kGridBytesPerCell : kCoreBytesPerCell;
-}
+CellCost BytesPerCell(Stage stage) { return stage == Stage::kGrid ? kGridCost : kCoreCost; }
 
-double EstimateBytes(double cells, Stage stage) {
-  return kFixedBytes + cells * BytesPerCell(stage);
+double EstimateBytes(double cells, Stage stage, double inside_fraction) {
+  const CellCost c = BytesPerCell(stage);
+  const double inside = std::min(1.0, std::max(0.0, inside_fraction));
+  return kFixedBytes + cells * (c.per_grid_cell + inside * c.per_core_hex);
 }
 
 double AvailableBytes() {
@@ -83,14 +86,15 @@ double MaxGridCells(double coarse_cells, const MeshOptions& o) {
   return coarse_cells * std::pow(27.0, LevelWithin(coarse_cells, o.max_level, o.max_cells));
 }
 
-Status CheckGridMemory(double coarse_cells, const MeshOptions& o, double available,
-                       std::string* message) {
+Status CheckGridMemory(double coarse_cells, double inside_fraction, const MeshOptions& o,
+                       double available, std::string* message) {
   // A coarse grid over the budget is refused by the grid stage's own budget check.
   if (coarse_cells > o.max_cells) return Status::kOk;
   const double cells = MaxGridCells(coarse_cells, o);
-  const double need = EstimateBytes(cells, Stage::kCore);
+  const double need = EstimateBytes(cells, Stage::kCore, inside_fraction);
   if (need <= available) return Status::kOk;
-  const double fit = (available - kFixedBytes) / BytesPerCell(Stage::kCore);
+  const double per_cell = EstimateBytes(1, Stage::kCore, inside_fraction) - kFixedBytes;
+  const double fit = (available - kFixedBytes) / per_cell;
   // The budget is what stops refinement when --max-level would allow one more level.
   const bool by_budget = LevelWithin(coarse_cells, o.max_level, o.max_cells) < o.max_level;
   const int level = LevelWithin(coarse_cells, o.max_level, fit);
@@ -105,7 +109,7 @@ Status CheckGridMemory(double coarse_cells, const MeshOptions& o, double availab
   }
   *message = "this run may need about " + Gigabytes(need) + " of memory (up to " +
              std::to_string(static_cast<long long>(cells)) + " grid cells at about " +
-             std::to_string(static_cast<int>(BytesPerCell(Stage::kCore))) +
+             std::to_string(static_cast<int>(std::lround(per_cell))) +
              " bytes each), more than the " + Gigabytes(available) + " this build can use (" +
              Where() + "); " + advice;
   return Status::kTooLarge;

@@ -12,15 +12,21 @@
 
 namespace hex::pipeline {
 
-/// Peak bytes per grid cell of a run that goes up to `stage`, measured (README, "Memory"):
-/// kGrid counts the grid, its hex mesh and the field's work arrays; kCore adds the core
-/// classification and the core mesh while the grid is still held. Other stages return the
-/// kCore figure (the later stages do not exist yet).
-double BytesPerCell(Stage stage);
+/// Peak bytes of a run that goes up to `stage`, per grid cell and per core hex, measured
+/// with /usr/bin/time -v (README, "Memory"): every grid cell costs the grid, its hex mesh
+/// and the field's work arrays; every cell that ends up in the core adds the core
+/// classification, the core mesh and its quality while the grid is still held (kCore; the
+/// later stages do not exist yet and count as kCore).
+struct CellCost {
+  double per_grid_cell = 0;
+  double per_core_hex = 0;
+};
+CellCost BytesPerCell(Stage stage);
 
-/// EstimateBytes(cells, stage) = cells * BytesPerCell(stage) + a fixed overhead (code,
-/// surface, BVH are counted by the caller's model size, not here).
-double EstimateBytes(double cells, Stage stage);
+/// Peak bytes for `cells` grid cells of which `inside_fraction` (0..1) end up in the core:
+/// cells * (per_grid_cell + inside_fraction * per_core_hex) plus a fixed overhead. The
+/// surface, BVH and field are not counted (they are small next to a grid that is too big).
+double EstimateBytes(double cells, Stage stage, double inside_fraction = 1.0);
 
 /// Memory this build can use: the WebAssembly heap limit (4 GiB, less a reserve for the
 /// surface, the BVH and heap fragmentation), or natively the machine's physical memory.
@@ -33,9 +39,11 @@ double MaxGridCells(double coarse_cells, const MeshOptions& o);
 
 /// kOk, or kTooLarge with *message ("this run may need about 5.1 GB ...; lower --max-cells
 /// to 9000000 or --max-level to 2") when a run that goes through the core stage with up to
-/// MaxGridCells cells would not fit in `available` bytes. Option names are CLI flags; the
-/// web app maps them to its form fields.
-Status CheckGridMemory(double coarse_cells, const MeshOptions& o, double available,
-                       std::string* message);
+/// MaxGridCells cells, `inside_fraction` of them in the core (the solid's volume over the
+/// grid box's), would not fit in `available` bytes. Option names are CLI flags; the web
+/// app maps them to its form fields. A coarse grid already over --max-cells is left to the
+/// grid stage's own budget check.
+Status CheckGridMemory(double coarse_cells, double inside_fraction, const MeshOptions& o,
+                       double available, std::string* message);
 
 }  // namespace hex::pipeline

@@ -185,8 +185,9 @@ field::FieldOptions MakeFieldOptions(const MeshOptions& o) {
 
 Status RunGrid(State& s, const ProgressFn& progress) {
   // Memory first (memory.h): a run the heap cannot hold stops before anything is allocated.
-  double coarse_estimate = grid::CoarseCellCount(s.stats.bbox, CoarseSize(s.options, s.stats.bbox));
-  Status memory = CheckGridMemory(coarse_estimate, s.options, AvailableBytes(), &s.message);
+  double h = CoarseSize(s.options, s.stats.bbox), coarse_estimate = grid::CoarseCellCount(s.stats.bbox, h);
+  double inside = s.stats.volume > 0 ? s.stats.volume / (coarse_estimate * h * h * h) : 1.0;
+  Status memory = CheckGridMemory(coarse_estimate, inside, s.options, AvailableBytes(), &s.message);
   if (memory != Status::kOk) return memory;
   field::FieldOptions fo = MakeFieldOptions(s.options);
   field::FieldResult fr = field::BuildRefinementField(
@@ -269,6 +270,12 @@ Status RunCore(State& s, const ProgressFn& progress) {
   s.core_info.pieces = cs.pieces;
   s.core_info.bodies = cs.bodies;
   s.core_info.volume_fraction = cs.volume_fraction;
+  if (mesh::Fragmented(cs) && s.stats.open_edges > 0) {
+    // An open surface whose core falls apart: the winding number could not tell inside
+    // from outside through its holes. Refuse rather than hand out a mesh full of holes.
+    s.message = s.name + ": " + mesh::OpenSurfaceRejection(cs, s.stats.open_edges);
+    return Status::kInvalidStl;
+  }
   if (mesh::Fragmented(cs)) cr.warnings.push_back(mesh::FragmentationWarning(cs, s.stats.open_edges));
   s.meshes[3] = std::move(cr.mesh);
   s.warnings[3] = std::move(cr.warnings);

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <map>
 #include <set>
@@ -89,6 +90,7 @@ TEST(MemoryTest, MaxGridCellsFollowsLevelAndBudget) {
   o.max_cells = 1e6;  // level 3 (1.97M) is over the budget: level 2
   EXPECT_DOUBLE_EQ(MaxGridCells(100, o), 100.0 * 27 * 27);
   EXPECT_GT(EstimateBytes(1e6, Stage::kCore), EstimateBytes(1e6, Stage::kGrid));
+  EXPECT_GT(EstimateBytes(1e6, Stage::kCore, 1.0), EstimateBytes(1e6, Stage::kCore, 0.2));
   EXPECT_GT(AvailableBytes(), 1e8);
 }
 
@@ -96,15 +98,15 @@ TEST(MemoryTest, AdviceNamesTheOptionThatIsTheLimit) {
   MeshOptions o;
   std::string msg;
   o.max_level = 2;  // defaults: 700 coarse cells x 729 = 510k cells fit in 1 GB
-  EXPECT_EQ(CheckGridMemory(700, o, 1e9, &msg), Status::kOk);
+  EXPECT_EQ(CheckGridMemory(700, 1.0, o, 1e9, &msg), Status::kOk);
   o.max_level = 3;  // 13.8M cells, set by --max-level (the budget 40M is not reached)
   o.max_cells = 4e7;
-  ASSERT_EQ(CheckGridMemory(700, o, 3.2e9, &msg), Status::kTooLarge);
+  ASSERT_EQ(CheckGridMemory(700, 1.0, o, 3.2e9, &msg), Status::kTooLarge);
   EXPECT_NE(msg.find("lower --max-level to 2"), std::string::npos) << msg;
   EXPECT_NE(msg.find("13778100 grid cells"), std::string::npos) << msg;
   EXPECT_NE(msg.find(" GB"), std::string::npos) << msg;
   o.max_level = 4;  // level 4 is over --max-cells: the budget is the limit
-  ASSERT_EQ(CheckGridMemory(700, o, 3.2e9, &msg), Status::kTooLarge);
+  ASSERT_EQ(CheckGridMemory(700, 1.0, o, 3.2e9, &msg), Status::kTooLarge);
   EXPECT_NE(msg.find("lower --max-cells to "), std::string::npos) << msg;
   EXPECT_EQ(msg.find("--max-level"), std::string::npos) << msg;
 }
@@ -169,6 +171,41 @@ TEST(CoreStatsTest, LittleVolumeKeptIsWarned) {
   EXPECT_LT(fraction, 0.5) << r;
   EXPECT_NE(r.find("\"pieces\":1"), std::string::npos) << r;
   EXPECT_TRUE(HasWarning(p, "core_fragmented")) << r;
+}
+
+TEST(CoreStatsTest, OpenSurfaceThatFallsApartIsRejected) {
+  std::string stl = VoxelStl(Dumbbell());
+  uint32_t n = 0;
+  std::memcpy(&n, &stl[80], 4);
+  --n;  // drop the last triangle: 3 open edges
+  std::memcpy(&stl[80], &n, 4);
+  stl.resize(stl.size() - 50);
+  Pipeline p;
+  EXPECT_EQ(RunModel(p, stl, {{"size", "1.4"}, {"max-level", "0"}}), Status::kInvalidStl);
+  EXPECT_NE(p.LastMessage().find("inside cannot be decided"), std::string::npos) << p.LastMessage();
+  EXPECT_NE(p.LastMessage().find("3 open edges"), std::string::npos) << p.LastMessage();
+}
+
+std::string ReadShared(const std::string& rel) {
+  std::string path = std::string(HEXMESH_SHARED_DIR) + "/" + rel, bytes;
+  if (FILE* f = std::fopen(path.c_str(), "rb")) {
+    char buf[65536];
+    for (std::size_t k; (k = std::fread(buf, 1, sizeof buf, f)) > 0;) bytes.append(buf, k);
+    std::fclose(f);
+  }
+  return bytes;
+}
+
+TEST(CoreStatsTest, OpenElephantIsRejectedOpenTeapotMeshes) {
+  const std::string elephant = ReadShared("corpus/bad/open_holes_elephant.stl");
+  const std::string teapot = ReadShared("corpus/bad/open_teapot.stl");
+  ASSERT_FALSE(elephant.empty() || teapot.empty()) << "corpus/bad is missing under " << HEXMESH_SHARED_DIR;
+  Pipeline e;
+  EXPECT_EQ(RunModel(e, elephant, {}), Status::kInvalidStl);
+  EXPECT_NE(e.LastMessage().find("Close the holes"), std::string::npos) << e.LastMessage();
+  Pipeline t;
+  EXPECT_EQ(RunModel(t, teapot, {}), Status::kOk) << t.LastMessage();
+  EXPECT_FALSE(HasWarning(t, "core_fragmented"));
 }
 
 TEST(MessagesTest, NoCppNamesAndAdviceFitsTheCause) {
