@@ -5,6 +5,7 @@ import { createViewer, HEX_STAGES } from './viewer/viewer.js';
 import { renderLegend } from './viewer/legend.js';
 import { sjRgb, LEVEL_RGB, paletteRgb } from './viewer/colors.js';
 import { createProgress } from './ui/progress.js';
+import { formWords } from './ui/messages.js';
 import { buildParamsForm } from './ui/params.js';
 import { createCharts } from './ui/charts.js';
 import { h, fmtInt, fmtNum, fmtSeconds, download } from './ui/dom.js';
@@ -53,6 +54,7 @@ async function start() {
     return;
   }
   app.params = buildParamsForm($('params'), app.mesher.optionTable());
+  app.stages = app.mesher.stagesAvailable ? app.mesher.stagesAvailable() : [];
   const samples = await loadSamples();
   hooks.ready = true;
   const want = new URLSearchParams(location.search).get('model');
@@ -98,22 +100,32 @@ async function runMesh(stl, name) {
   if (app.running) { app.running.controller.abort(); await app.running.done; }
   const { options, errors, changedStages } = app.params.read();
   if (errors.length) { setStatus(`error: ${errors[0]}`, 'err'); hooks.runs++; return; }
-  if (stl) { app.modelName = name; app.stl = stl; $('model-name').textContent = name; app.fitted = false; }
-  else if (!app.coreHasModel) stl = app.stl;
+  const kept = !stl && app.result ? (app.result.timings || []).filter((t) => t.stage === 'read') : [];
+  if (stl) {
+    // A new model: nothing of the previous one stays on screen under the new name.
+    clearResult();
+    app.modelName = name; app.stl = stl; $('model-name').textContent = name; app.fitted = false;
+  } else if (!app.coreHasModel) stl = app.stl;
   app.coreHasModel = false;
   const controller = new AbortController();
   let settle;
   app.running = { controller, done: new Promise((r) => { settle = r; }) };
   $('cancel').disabled = false;
   $('remesh').disabled = true;
-  progress.start(progress.names());
+  renderExport();  // no export or report download while the shown result may be replaced
+  progress.start([...(stl ? ['read'] : []), ...app.stages, 'views'], stl ? [] : kept);
   setStatus(stl ? `meshing ${name}…` : `re-meshing from ${changedStages.join(', ') || 'the start'}…`, 'busy');
   app.phase = 'meshing';
   const t0 = performance.now();
+  const last = app.stages[app.stages.length - 1];
   try {
     const result = await app.mesher.mesh(stl, {
       name: app.modelName, options, signal: controller.signal,  // every stage the core has
-      onProgress: (p) => progress.update(p.stage, p.fraction),
+      onProgress: (p) => {
+        progress.update(p.stage, p.fraction);
+        // The core is done: its worker now copies the results out and sends them here.
+        if (p.stage === last && p.fraction >= 1) progress.update('views', 0, 'transferring');
+      },
     });
     app.coreHasModel = true;
     await finishRun(result, t0, []);
@@ -130,6 +142,7 @@ async function runMesh(stl, name) {
     hooks.runs++;
     $('cancel').disabled = true;
     $('remesh').disabled = !app.modelName;
+    renderExport();
     settle();
   }
 }
@@ -140,18 +153,27 @@ async function runMesh(stl, name) {
  */
 async function finishRun(result, t0, notes) {
   app.phase = 'views';
-  $('run-total').textContent = fmtSeconds((performance.now() - t0) / 1000);
+  const tv = performance.now();
+  progress.update('views', 0.5, 'building');
   await showResult(result, notes);
-  setStatus('done', 'ok');
+  progress.finishStep('views', (performance.now() - tv) / 1000);
+  $('run-total').textContent = fmtSeconds((performance.now() - t0) / 1000);
+  const fragmented = (result.warnings || []).find((w) => w.code === 'core_fragmented');
+  if (fragmented) setStatus('done — core_fragmented: the core mesh lost part of the model (see the warning below)', 'warn');
+  else setStatus('done', 'ok');
 }
 
+/**
+ * A failed or cancelled run. A cancel restarts the core's worker, so the core no longer
+ * holds any result: the page shows the model's name with no mesh (nothing to export).
+ */
 function onMeshError(e) {
   const cancelled = e && e.code === 'cancelled';
   progress.fail(cancelled ? 'cancelled' : 'failed');
+  clearResult();
   if (cancelled) { setStatus('cancelled', ''); return; }
   console.warn('mesh failed:', e && e.code, e && e.message);
-  clearResult();
-  setStatus(`error: ${e && e.message || e}`, 'err');
+  setStatus(`error: ${formWords(e && e.message || String(e), app.mesher ? app.mesher.optionTable() : [])}`, 'err');
 }
 
 /** Puts a MeshResult on screen: views, statistics, charts, export. */
@@ -166,6 +188,7 @@ async function showResult(result, notes = []) {
   renderWarnings(warnings.filter((w, i) => warnings.findIndex((x) => x.message === w.message) === i));
   renderInputStats(result.report);
   renderStats(result.report);
+  renderReport(result);
   charts.update(result.report, result.timings || (result.report && result.report.stages || []).map((s) => ({ stage: s.name, seconds: s.seconds })));
   renderExport();
   hooks.last = summary(result);
@@ -214,6 +237,8 @@ function clearResult() {
   $('level-stats').replaceChildren();
   $('feature-stats').replaceChildren();
   $('input-stats').replaceChildren();
+  $('report-view').textContent = '';
+  $('run-total').textContent = '';
   renderWarnings([]);
   charts.clear();
   renderViewToggles();
@@ -273,9 +298,22 @@ function renderLevelStats() {
   kv($('level-stats'), rows);
 }
 
-function renderWarnings(list) {
-  $('warnings').replaceChildren(...list.map((w) => h('li', { title: w.code || '' }, w.message || String(w))));
+/** The run report, pretty-printed, in the collapsible "Report" panel. */
+function renderReport(result) {
+  let text = result.reportJson || '';
+  try { text = JSON.stringify(result.report || JSON.parse(text), null, 2); } catch (e) { /* keep the raw text */ }
+  $('report-view').textContent = text;
 }
+
+/** Warnings in full (they wrap); those that mean the mesh lost part of the model stand out. */
+function renderWarnings(list) {
+  const table = app.mesher ? app.mesher.optionTable() : [];
+  $('warnings').replaceChildren(...list.map((w) => h('li', {
+    class: SERIOUS_WARNINGS.has(w.code) ? 'serious' : null, dataset: { code: w.code || '' },
+  }, w.code ? h('span', { class: 'warn-code' }, w.code) : null, formWords(w.message || String(w), table))));
+}
+
+const SERIOUS_WARNINGS = new Set(['core_fragmented']);
 
 function renderViewToggles() {
   const box = $('views');
@@ -354,12 +392,14 @@ function waitForViews() {
   });
 }
 
+/** Exports offer what is shown, and nothing while a run may replace it. */
 function renderExport() {
   const sel = $('export-stage');
+  const busy = !!app.running;
   const stages = [...HEX_STAGES].reverse().filter((s) => app.available[s]);
   sel.replaceChildren(...stages.map((s) => h('option', { value: s }, s)));
-  for (const b of $('export-buttons').querySelectorAll('button[data-format]')) b.disabled = !stages.length;
-  $('export-report').disabled = !app.result;
+  for (const b of $('export-buttons').querySelectorAll('button[data-format]')) b.disabled = busy || !stages.length;
+  $('export-report').disabled = busy || !app.result;
 }
 
 async function exportMesh(format) {

@@ -13,17 +13,21 @@
 namespace hex::pipeline {
 namespace {
 
-// Peak bytes per grid cell and per core hex of a run through the core stage. Native: peak
-// RSS (/usr/bin/time -v) of the CLI on a sphere (4.17M grid cells, 2.04M core hexes,
-// 701 MiB) and a plate (0.85M cells, 0.75M core hexes, 215 MiB), fitted as a * cells +
-// b * core: a = 67, b = 224, rounded up. WebAssembly: 32-bit pointers and size_t make the
-// arrays smaller; measured as the heap size after the same kind of runs (README, "Memory").
+// Peak bytes per grid cell (a) and per core hex (b) of a run through the core stage, fitted
+// as a * grid cells + b * core hexes to the peak resident memory of the command line
+// (/usr/bin/time -v, "Maximum resident set size"; README, "Memory"):
+//   native: sphere 4.17M cells / 2.04M core hexes 701 MiB, homer 4.25M / 0.33M 465 MiB,
+//           plate 0.85M / 0.75M 215 MiB  ->  a ~ 103, b ~ 150; rounded up to 110 and 170;
+//   WebAssembly (node tools/hexmesh.mjs, less node's own 40 MB): homer 4.25M / 0.33M 683 MB,
+//           plate 0.85M / 0.75M 278 MB -> a ~ 145, b ~ 206; fan 7.97M / 0.10M 980 MB
+//           (123 per cell) agrees. Rounded up to 150 and 210. The WASM heap never shrinks
+//           and vectors that grow leave holes in it, hence more than native.
 #if defined(__EMSCRIPTEN__)
-constexpr CellCost kGridCost = {60, 0};
-constexpr CellCost kCoreCost = {60, 190};
+constexpr CellCost kGridCost = {150, 0};
+constexpr CellCost kCoreCost = {150, 210};
 #else
-constexpr CellCost kGridCost = {70, 0};
-constexpr CellCost kCoreCost = {70, 230};
+constexpr CellCost kGridCost = {110, 0};
+constexpr CellCost kCoreCost = {110, 170};
 #endif
 constexpr double kFixedBytes = 64.0 * 1024 * 1024;  ///< code, stack, small tables, the report
 
@@ -72,9 +76,9 @@ double EstimateBytes(double cells, Stage stage, double inside_fraction) {
 
 double AvailableBytes() {
 #if defined(__EMSCRIPTEN__)
-  // 4 GiB of address space; keep a quarter for the input, the BVH, the results copied out
-  // and allocator fragmentation (a run was seen to fail at 2.5 GB of a 4 GB heap).
-  return 0.75 * static_cast<double>(emscripten_get_heap_max());
+  // 4 GiB of address space, but a run was seen to end in bad_alloc at 2.5 GB of it (one
+  // large vector cannot find a contiguous block once the heap is fragmented): plan for 55 %.
+  return 0.55 * static_cast<double>(emscripten_get_heap_max());
 #elif defined(_SC_PHYS_PAGES) && defined(_SC_PAGESIZE)
   return static_cast<double>(sysconf(_SC_PHYS_PAGES)) * static_cast<double>(sysconf(_SC_PAGESIZE));
 #else

@@ -70,6 +70,9 @@ const DEFAULT_MODULE_URL = new URL('../../build/wasm/hexmesh.mjs', import.meta.u
  * @property {string} help
  * @property {string} usedBy   the stage that reads it
  * @property {*} default
+ * @property {number} [min]    numbers: the core's inclusive range (SetOption refuses the rest)
+ * @property {number} [max]
+ * @property {string} [range]  that range as the core's messages write it ("[1, 2000000000]")
  */
 /**
  * @typedef {object} MeshCallOptions
@@ -159,10 +162,19 @@ export class HexMesher {
     return this._enqueue(() => this._backend.memoryBytes());
   }
 
-  /** Every option with its CLI name, JS name, kind, help, stage and default.
+  /** Every option with its CLI name, JS name, kind, help, stage, default and, for
+   *  numbers, the core's own range (min, max, and range: its text as the core's
+   *  messages write it).
    *  @returns {OptionInfo[]} */
   optionTable() {
     return this._backend.optionTable().map((o) => ({ ...o }));
+  }
+
+  /** The stages this build of the core has, in pipeline order (e.g. ['features', 'grid',
+   *  'core']): a run with no `stage` ends at the last of them.
+   *  @returns {string[]} */
+  stagesAvailable() {
+    return [...this._backend.stagesAvailable()];
   }
 
   /** Frees the core's state (C++ session, worker). Later calls reject with 'disposed'. */
@@ -238,6 +250,8 @@ export class LocalCore {
 
   optionTable() { return this._optionTable; }
 
+  stagesAvailable() { return STAGES.filter((st) => this._m._stageAvailable(st)); }
+
   memoryBytes() { return this._m.HEAP8.buffer.byteLength; }
 
   /** Throws HexMeshError unless the bound call's {status} is 'ok'. */
@@ -258,7 +272,6 @@ export class LocalCore {
       throw new HexMeshError('invalid_option', `unknown stage '${stage}' (${STAGES.join(', ')})`);
     }
     this._check(m._setOptions(id, optionPairs(options)));
-    if (stl !== null && stl !== undefined) this._check(m._load(id, asBytes(stl), name));
     let thrown = null;
     const progress = (s, fraction) => {
       if (signal?.aborted) return false;
@@ -270,6 +283,14 @@ export class LocalCore {
         return false;
       }
     };
+    if (stl !== null && stl !== undefined) {
+      // The read stage runs inside _load; report its start and end like the other stages.
+      const go = progress('read', 0);
+      if (thrown) throw thrown;
+      if (!go) throw cancelledError();
+      this._check(m._load(id, asBytes(stl), name));
+      progress('read', 1);
+    }
     const r = m._runTo(id, stage, progress);
     if (thrown) throw thrown;
     if (r.status === 'empty_input') this._check(r);
@@ -341,6 +362,7 @@ class WorkerBackend {
     this._pending = new Map();  // id -> {resolve, reject, onProgress}
     this._nextId = 1;
     this._optionTable = [];
+    this._stagesAvailable = [];
   }
 
   async _start() {
@@ -351,6 +373,7 @@ class WorkerBackend {
     this._worker = worker;
     const ready = await this._request(Request.INIT, this._urls);
     this._optionTable = ready.optionTable;
+    this._stagesAvailable = ready.stagesAvailable || [];
   }
 
   _request(type, payload, { transfer = [], onProgress, signal } = {}) {
@@ -418,6 +441,8 @@ class WorkerBackend {
   memoryBytes() { return this._call(Request.MEMORY, {}); }
 
   optionTable() { return this._optionTable; }
+
+  stagesAvailable() { return this._stagesAvailable; }
 
   dispose() {
     if (this._worker) this._fail(this._worker, new HexMeshError('disposed', 'mesher disposed'));

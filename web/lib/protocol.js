@@ -9,7 +9,7 @@
 //   {type: 'report', id}
 //   {type: 'memory', id}                                      wasm heap size in bytes
 // worker -> main
-//   {type: 'ready',    id, optionTable}
+//   {type: 'ready',    id, optionTable, stagesAvailable}
 //   {type: 'progress', id, stage, fraction}
 //   {type: 'result',   id, value}                             MeshResult, Uint8Array, object, number
 //   {type: 'error',    id, code, message, partial?}           partial: MeshResult of the stages done

@@ -13,7 +13,7 @@ let core = null;
 const handlers = {
   async [Request.INIT](msg) {
     core = await LocalCore.create({ moduleUrl: msg.moduleUrl, wasmUrl: msg.wasmUrl });
-    return [{ optionTable: core.optionTable() }, [], Reply.READY];
+    return [{ optionTable: core.optionTable(), stagesAvailable: core.stagesAvailable() }, [], Reply.READY];
   },
   [Request.MESH](msg) {
     const onProgress = ({ stage, fraction }) => {

@@ -1,15 +1,16 @@
 // Parameters form built from the core's option table (mesher.optionTable()): one field per
-// CLI option with its default, HTML validation plus a range check, so invalid values are
-// refused before they reach the core.
+// CLI option with its default, checked against the core's own range with the core's own
+// words, so the form refuses what the core refuses before a run starts.
 import { h } from './dom.js';
 
 /**
- * Range a value of an option must lie in. The option table has no range field, so it is
- * the "a..b" its help text states, else follows from what the option is: angles in
- * [0, 180], counts and sizes non-negative, unless the default itself is negative (then
- * only finiteness is checked). The core checks again and its message is shown.
+ * Range a value of an option must lie in: the core's own (opt.min, opt.max from the option
+ * table, the bounds SetOption checks). A table without them (an older core) falls back to
+ * the "a..b" its help text states, else to what the option is: angles in [0, 180], counts
+ * and sizes non-negative. The core checks again and its message is shown.
  */
 export function optionRange(opt) {
+  if (Number.isFinite(opt.min) && Number.isFinite(opt.max)) return { min: opt.min, max: opt.max };
   const name = opt.name || '';
   const def = typeof opt.default === 'number' ? opt.default : null;
   const stated = /(-?\d+(?:\.\d+)?)\s*\.\.\s*(-?\d+(?:\.\d+)?)/.exec(opt.help || '');
@@ -19,8 +20,13 @@ export function optionRange(opt) {
   return { min: 0, max: Infinity };
 }
 
+/** Decimal numbers as the core's strtod reads them whole (plus 0x hex integers). */
+const NUMBER_TEXT = /^[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|0[xX][0-9a-fA-F]+)$/;
+
 /**
  * Checks one raw field value. Returns {value} (undefined = keep the default) or {error}.
+ * The error is worded as the core's SetOption words it ("option max-cells: '0' is not a
+ * number in [1, 2000000000]"), so the form and the core refuse the same values alike.
  */
 export function parseOption(opt, raw) {
   const text = String(raw ?? '').trim();
@@ -28,14 +34,13 @@ export function parseOption(opt, raw) {
   if (opt.kind === 'json') {
     try { return { value: JSON.parse(text) }; } catch (e) { return { error: `${opt.name}: not valid JSON (${e.message})` }; }
   }
-  const x = Number(text);
-  if (!Number.isFinite(x)) return { error: `${opt.name}: not a number` };
-  if (opt.kind === 'integer' && !Number.isInteger(x)) return { error: `${opt.name}: must be an integer` };
+  const integer = opt.kind === 'integer';
   const { min, max } = optionRange(opt);
-  if (x < min || x > max) {
-    return { error: `${opt.name}: ${x} is out of range [${min}, ${max === Infinity ? '∞' : max}]` };
-  }
-  return { value: x };
+  const x = NUMBER_TEXT.test(text) ? Number(text.replace(/^\+(?=0[xX])/, '')) : NaN;
+  const ok = Number.isFinite(x) && (!integer || Number.isInteger(x)) && x >= min && x <= max;
+  if (ok) return { value: x };
+  const range = opt.range || `[${min}, ${max === Infinity ? '∞' : max}]`;
+  return { error: `option ${opt.name}: '${text}' is not ${integer ? 'an integer' : 'a number'} in ${range}` };
 }
 
 /**
@@ -88,11 +93,12 @@ function makeInput(opt, id) {
   if (opt.kind === 'json') {
     return h('textarea', { id, name: opt.jsName, rows: 2, spellcheck: 'false', placeholder: 'JSON' }, defaultText(opt));
   }
-  const { min, max } = optionRange(opt);
+  // Text, not type=number: a number field hides what was typed ("1e" reads as ""), so a
+  // typo would silently become the default. parseOption checks the text itself.
   return h('input', {
-    id, name: opt.jsName, type: 'number', value: defaultText(opt),
-    step: opt.kind === 'integer' ? '1' : 'any',
-    min: Number.isFinite(min) ? min : null, max: Number.isFinite(max) ? max : null,
+    id, name: opt.jsName, type: 'text', inputmode: opt.kind === 'integer' ? 'numeric' : 'decimal',
+    autocomplete: 'off', spellcheck: 'false', value: defaultText(opt),
+    dataset: { kind: opt.kind },
     placeholder: opt.default === null || opt.default === undefined ? 'auto' : null,
   });
 }

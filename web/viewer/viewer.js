@@ -15,7 +15,7 @@ export const HEX_STAGES = ['grid', 'core', 'matched', 'final'];
 export function createViewer(container, hooks = {}) {
   const ctx = createScene(container);
   const surface = createSurfaceLayer(ctx.root);
-  const layers = new Map(HEX_STAGES.map((s) => [s, createHexLayer(ctx.root, s)]));
+  const layers = new Map(HEX_STAGES.map((s) => [s, createHexLayer(ctx.root, s, ctx)]));
   const worker = new Worker(new URL('./mesh_worker.js', import.meta.url), { type: 'module' });
   const state = {
     visible: { surface: false, features: false, grid: false, core: false, matched: false, final: false },
@@ -152,7 +152,8 @@ export function createViewer(container, hooks = {}) {
     info(stage) { return infos.get(stage) || null; },
     build(stage) { return builds.get(stage) || null; },
     hasStage(stage) { return infos.has(stage); },
-    busy() { return [...jobs.values()].some((j) => j.busy); },
+    /** True while a face build is in flight or its slices are still being uploaded. */
+    busy() { return [...jobs.values()].some((j) => j.busy) || [...layers.values()].some((l) => l.pending()); },
   };
 
   function postMeshes(list) {
