@@ -14,6 +14,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { runAppStateTests } from './app_state.mjs';
 
 const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
 const SHARED = process.env.HEXMESH_SHARED_DIR || path.resolve(REPO, '../shared');
@@ -349,7 +350,7 @@ async function runTests() {
 
   await test('parameters_validation', async () => {
     await page.locator('#params-card summary').click();
-    const first = page.locator('#params input[type=number]').first();
+    const first = page.locator('#params input[data-kind=number], #params input[data-kind=integer]').first();
     check(await first.count() === 1, 'no numeric parameter field');
     const orig = await first.inputValue();
     await first.fill('-1e9');
@@ -432,6 +433,15 @@ async function runTests() {
     check(/done$/.test(text), `embed example: '${text}'`);
     await page.waitForTimeout(300);
     await shot('embed_example');
+  });
+
+  // Issue 13, "the app shows a state that is not true" (tests/e2e/app_state.mjs).
+  await page.goto(baseUrl);
+  await page.waitForFunction(() => window.__hexmesh && /^(done|error)/.test(window.__hexmesh.status), null, { timeout: MESH_TIMEOUT });
+  await runAppStateTests({
+    test, check, shot, status, waitSettled, runs, meshFile, dropFile, waitViews, parseVtk,
+    page: () => page, context: () => ctx, baseUrl: () => baseUrl,
+    CLI, SHARED, SHOTS, MODEL, BIG_MODEL, MESH_TIMEOUT,
   });
 
   await test('no_page_errors', async () => {
