@@ -179,6 +179,7 @@ function onMeshError(e) {
 /** Puts a MeshResult on screen: views, statistics, charts, export. */
 async function showResult(result, notes = []) {
   const t0 = performance.now();
+  hooks.shownAt = t0;
   const lap = (name) => { hooks.timing[name] = Math.round(performance.now() - t0); };
   hooks.timing = {};
   app.result = result;
@@ -189,11 +190,16 @@ async function showResult(result, notes = []) {
   renderInputStats(result.report);
   renderStats(result.report);
   renderReport(result);
-  charts.update(result.report, result.timings || (result.report && result.report.stages || []).map((s) => ({ stage: s.name, seconds: s.seconds })));
+  lap('stats');
+  // Each step is its own main-thread task (a yield in between), so none grows long.
+  await nextTask();
+  await charts.update(result.report, result.timings || (result.report && result.report.stages || []).map((s) => ({ stage: s.name, seconds: s.seconds })), nextTask);
+  lap('charts');
   renderExport();
   hooks.last = summary(result);
   renderViewToggles();
   lap('panel');
+  await nextTask();
   const indexed = viewer.setModel({ surface: result.surface, features: result.features, meshes: result.meshes });
   lap('surface');
   await indexed;
@@ -204,6 +210,11 @@ async function showResult(result, notes = []) {
   refreshLegend();
   await waitForViews();
   lap('views');
+}
+
+/** Resolves in a new task: lets the browser paint and handle input between steps. */
+function nextTask() {
+  return new Promise((resolve) => setTimeout(resolve, 0));
 }
 
 /** Which views the result really has (never substituting one stage for another). */

@@ -13,7 +13,7 @@ Chart.defaults.animation = false;
 /**
  * @param {HTMLCanvasElement} sjCanvas
  * @param {HTMLCanvasElement} timeCanvas
- * @returns {{update(report, timings), clear()}}
+ * @returns {{update(report, timings, between?): Promise<void>, clear()}}
  */
 export function createCharts(sjCanvas, timeCanvas, sjColor) {
   const sjChart = new Chart(sjCanvas, {
@@ -38,7 +38,9 @@ export function createCharts(sjCanvas, timeCanvas, sjColor) {
     },
   });
   return {
-    update(report, timings) {
+    /** Redraws both charts; with `between` (a function returning a promise) the second
+     *  chart is drawn after it resolves, in its own task. */
+    async update(report, timings, between) {
       const hist = report && report.quality && report.quality.sj_histogram;
       if (Array.isArray(hist) && hist.length) {
         const w = 2 / hist.length;
@@ -49,6 +51,7 @@ export function createCharts(sjCanvas, timeCanvas, sjColor) {
         sjChart.data.labels = []; sjChart.data.datasets[0].data = [];
       }
       sjChart.update();
+      if (between) await between();
       const t = (timings || []).filter((x) => Number.isFinite(x.seconds));
       timeChart.data.labels = t.map((x) => x.stage);
       timeChart.data.datasets[0].data = t.map((x) => x.seconds);

@@ -34,7 +34,8 @@ function sliceIndices() {
  * @param {string} name
  * @param {{requestRender: Function}} [ctx]  asked for a frame after each slice is added
  * @returns {{group: THREE.Group, update(buffers, sphere), setWireframe(bool), setOpacity(number),
- *            setVisible(bool), dispose(), faceCount(): number, pending(): boolean}}
+ *            setVisible(bool), dispose(), faceCount(): number, pending(): boolean,
+ *            materials(): THREE.Material[]}}
  */
 export function createHexLayer(parent, name, ctx = null) {
   const group = new THREE.Group();
@@ -116,6 +117,8 @@ export function createHexLayer(parent, name, ctx = null) {
     },
     setVisible(v) { group.visible = v; },
     faceCount() { return faces; },
+    /** The face and line materials (for compiling their shaders ahead of time). */
+    materials() { return [faceMaterial, lineMaterial]; },
     /** True while slices are still waiting to be added. */
     pending() { return !!queue; },
     dispose() { clear(); parent.remove(group); faceMaterial.dispose(); lineMaterial.dispose(); },

@@ -30,6 +30,7 @@ export function createViewer(container, hooks = {}) {
   let generation = 0, nextId = 1;
   let infoWaiters = null;
 
+  warmShaders(ctx, [...layers.values()]);
   worker.onmessage = (e) => onWorkerMessage(e.data);
   worker.onerror = (e) => console.error('viewer worker', e.message);
 
@@ -168,6 +169,28 @@ export function createViewer(container, hooks = {}) {
   }
 
   return api;
+}
+
+/**
+ * Compiles the hex layers' shader programs at start-up, without blocking: a one-quad
+ * stand-in per material is compiled with compileAsync (KHR_parallel_shader_compile), then
+ * removed. Otherwise the first frame that draws a mesh waits for the program link on the
+ * main thread (0.7 s measured under SwiftShader, right after a 700k-hex run).
+ */
+function warmShaders(ctx, layers) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array([0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0]), 3));
+  geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array([0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1]), 3));
+  geometry.setAttribute('color', new THREE.BufferAttribute(new Uint8Array(12).fill(200), 3, true));
+  geometry.setIndex([0, 1, 2, 0, 2, 3]);
+  const group = new THREE.Group();
+  for (const layer of layers) {
+    const [face, line] = layer.materials();
+    group.add(new THREE.Mesh(geometry, face), new THREE.LineSegments(geometry, line));
+  }
+  ctx.scene.add(group);
+  const done = () => { ctx.scene.remove(group); geometry.dispose(); ctx.requestRender(); };
+  ctx.renderer.compileAsync(ctx.scene, ctx.camera).then(done, done);
 }
 
 /** Bounding sphere of a [[lo],[hi]] box (saves a pass over every vertex on the main thread). */
