@@ -24,6 +24,8 @@ REJECT = {
     "empty.stl": "empty",
     "truncated_binary_anchor.stl": "1050",
     "nan_coords_cube.stl": "triangle",
+    # Open, and the winding number cannot decide its inside: the core falls apart (issue 13).
+    "open_holes_elephant.stl": "cannot be decided",
 }
 REPAIR = {
     "solid_header_binary_dragknob.stl": None,
@@ -33,7 +35,6 @@ REPAIR = {
     "degenerate_triangles_joint.stl": "degenerate_removed",
     "duplicate_facets_pinion.stl": "duplicates_removed",
     "nonmanifold_scad_example017.stl": "nonmanifold_edges",
-    "open_holes_elephant.stl": "open_edges",
     "open_teapot.stl": "open_edges",
     "self_intersecting_two_spheres.stl": "shells",
 }
