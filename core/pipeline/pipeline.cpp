@@ -15,6 +15,8 @@
 #include "core/io/stl.h"
 #include "core/mesh/conforming.h"
 #include "core/mesh/core_mesh.h"
+#include "core/mesh/mesh_stats.h"
+#include "core/pipeline/memory.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
 #include "core/util/json.h"
@@ -184,6 +186,11 @@ field::FieldOptions MakeFieldOptions(const MeshOptions& o) {
 }
 
 Status RunGrid(State& s, const ProgressFn& progress) {
+  // Memory first (memory.h): a run the heap cannot hold stops before anything is allocated.
+  double h = CoarseSize(s.options, s.stats.bbox), coarse_estimate = grid::CoarseCellCount(s.stats.bbox, h);
+  double inside = s.stats.volume > 0 ? s.stats.volume / (coarse_estimate * h * h * h) : 1.0;
+  Status memory = CheckGridMemory(coarse_estimate, inside, s.options, AvailableBytes(), &s.message);
+  if (memory != Status::kOk) return memory;
   field::FieldOptions fo = MakeFieldOptions(s.options);
   field::FieldResult fr = field::BuildRefinementField(
       s.surface, s.features, *s.bvh, fo, StageSpan(progress, Stage::kGrid, 0, 0.3));
@@ -296,6 +303,18 @@ Status RunGrid(State& s, const ProgressFn& progress) {
   return Status::kOk;
 }
 
+/** Advice when no cell is inside: finer cells, through the option that is the limit. */
+std::string EmptyCoreAdvice(const State& s) {
+  bool budget = false;
+  for (const Warning& w : s.warnings[2]) budget = budget || w.code == "max_cells";
+  if (budget || s.grid_info.level >= s.options.max_level)
+    return budget ? "raise --max-cells (the cell budget stopped refinement at level " +
+                        std::to_string(s.grid_info.level) + ") or give a smaller --size"
+                  : "raise --max-level (now " + std::to_string(s.options.max_level) +
+                        ") or give a smaller --size";
+  return "give a smaller --size";
+}
+
 Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreOptions co;
   co.margin = s.options.core_margin;
@@ -308,10 +327,25 @@ Status RunCore(State& s, const ProgressFn& progress) {
     if (cr.status == Status::kEmptyInput && !(s.stats.volume > 1e-9 * scale * scale * scale)) {
       s.message = "the surface encloses no volume (" + std::to_string(s.stats.volume) +
                   "): a flat or open sheet has no inside to mesh";
+    } else if (cr.status == Status::kEmptyInput) {
+      s.message = "no grid cell lies inside the solid: the cells are too coarse for this "
+                  "model; " + EmptyCoreAdvice(s);
     }
     return cr.status;
   }
   s.core_info = {cr.inside_cells, cr.removed_for_margin, cr.removed_for_manifold};
+  // What the core lost of the solid (mesh_stats.h): pieces and volume, warned when fragmented.
+  mesh::CoreStats cs = mesh::MeasureCore(cr.mesh, s.surface, s.stats.volume);
+  s.core_info.pieces = cs.pieces;
+  s.core_info.bodies = cs.bodies;
+  s.core_info.volume_fraction = cs.volume_fraction;
+  if (mesh::Fragmented(cs) && s.stats.open_edges > 0) {
+    // An open surface whose core falls apart: the winding number could not tell inside
+    // from outside through its holes. Refuse rather than hand out a mesh full of holes.
+    s.message = s.name + ": " + mesh::OpenSurfaceRejection(cs, s.stats.open_edges);
+    return Status::kInvalidStl;
+  }
+  if (mesh::Fragmented(cs)) cr.warnings.push_back(mesh::FragmentationWarning(cs, s.stats.open_edges));
   s.meshes[3] = std::move(cr.mesh);
   s.warnings[3] = std::move(cr.warnings);
   return Status::kOk;
@@ -330,8 +364,9 @@ Status RunOne(State& s, Stage st, const ProgressFn& progress) {
     s.message = std::string("stage '") + StageName(st) + "' is not implemented in this build";
     return Status::kNotImplemented;
   } catch (const std::bad_alloc&) {
-    s.message = std::string("out of memory in stage '") + StageName(st) +
-                "' (lower --max-level or --max-cells)";
+    s.message = std::string("ran out of memory in stage '") + StageName(st) +
+                "': lower --max-cells or --max-level";
+    return Status::kTooLarge;
   } catch (const std::exception& e) {
     s.message = std::string("internal error in stage '") + StageName(st) + "': " + e.what();
   }

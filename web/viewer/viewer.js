@@ -15,7 +15,7 @@ export const HEX_STAGES = ['grid', 'core', 'matched', 'final'];
 export function createViewer(container, hooks = {}) {
   const ctx = createScene(container);
   const surface = createSurfaceLayer(ctx.root);
-  const layers = new Map(HEX_STAGES.map((s) => [s, createHexLayer(ctx.root, s)]));
+  const layers = new Map(HEX_STAGES.map((s) => [s, createHexLayer(ctx.root, s, ctx)]));
   const worker = new Worker(new URL('./mesh_worker.js', import.meta.url), { type: 'module' });
   const state = {
     visible: { surface: false, features: false, grid: false, core: false, matched: false, final: false },
@@ -30,6 +30,7 @@ export function createViewer(container, hooks = {}) {
   let generation = 0, nextId = 1;
   let infoWaiters = null;
 
+  warmShaders(ctx, [...layers.values()]);
   worker.onmessage = (e) => onWorkerMessage(e.data);
   worker.onerror = (e) => console.error('viewer worker', e.message);
 
@@ -152,7 +153,8 @@ export function createViewer(container, hooks = {}) {
     info(stage) { return infos.get(stage) || null; },
     build(stage) { return builds.get(stage) || null; },
     hasStage(stage) { return infos.has(stage); },
-    busy() { return [...jobs.values()].some((j) => j.busy); },
+    /** True while a face build is in flight or its slices are still being uploaded. */
+    busy() { return [...jobs.values()].some((j) => j.busy) || [...layers.values()].some((l) => l.pending()); },
   };
 
   function postMeshes(list) {
@@ -167,6 +169,28 @@ export function createViewer(container, hooks = {}) {
   }
 
   return api;
+}
+
+/**
+ * Compiles the hex layers' shader programs at start-up, without blocking: a one-quad
+ * stand-in per material is compiled with compileAsync (KHR_parallel_shader_compile), then
+ * removed. Otherwise the first frame that draws a mesh waits for the program link on the
+ * main thread (0.7 s measured under SwiftShader, right after a 700k-hex run).
+ */
+function warmShaders(ctx, layers) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array([0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0]), 3));
+  geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array([0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1]), 3));
+  geometry.setAttribute('color', new THREE.BufferAttribute(new Uint8Array(12).fill(200), 3, true));
+  geometry.setIndex([0, 1, 2, 0, 2, 3]);
+  const group = new THREE.Group();
+  for (const layer of layers) {
+    const [face, line] = layer.materials();
+    group.add(new THREE.Mesh(geometry, face), new THREE.LineSegments(geometry, line));
+  }
+  ctx.scene.add(group);
+  const done = () => { ctx.scene.remove(group); geometry.dispose(); ctx.requestRender(); };
+  ctx.renderer.compileAsync(ctx.scene, ctx.camera).then(done, done);
 }
 
 /** Bounding sphere of a [[lo],[hi]] box (saves a pass over every vertex on the main thread). */
