@@ -13,6 +13,7 @@
 #include "core/grid/grid.h"
 #include "core/grid/refine.h"
 #include "core/io/stl.h"
+#include "core/match/match.h"
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
@@ -66,6 +67,10 @@ void Invalidate(Pipeline::State& s, int from) {
     s.boundary_done[i] = false;
     s.quality[i] = quality::QualitySummary{};
     s.warnings[i].clear();
+    if (i == static_cast<int>(Stage::kMatched)) {
+      s.match_stats = match::MatchStats{};
+      s.matched_constraints = mesh::NodeConstraints{};
+    }
   }
 }
 
@@ -88,7 +93,7 @@ bool ParseStage(const std::string& name, Stage* out) {
   return false;
 }
 
-bool StageAvailable(Stage s) { return s <= Stage::kCore; }
+bool StageAvailable(Stage s) { return s <= Stage::kMatched; }
 
 Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
 Pipeline::~Pipeline() = default;
@@ -248,6 +253,22 @@ Status RunCore(State& s, const ProgressFn& progress) {
   return Status::kOk;
 }
 
+/** Buffer layer and feature capture on the core mesh (core/match). */
+Status RunMatched(State& s, const ProgressFn& progress) {
+  match::MatchResult mr =
+      match::MatchBoundary(s.meshes[static_cast<int>(Stage::kCore)], s.surface, s.features, *s.bvh,
+                           match::MatchOptions{}, StageSpan(progress, Stage::kMatched, 0, 1));
+  if (mr.status != Status::kOk) {
+    s.message = mr.message;
+    return mr.status;
+  }
+  s.match_stats = mr.stats;
+  s.matched_constraints = std::move(mr.constraints);
+  s.meshes[static_cast<int>(Stage::kMatched)] = std::move(mr.mesh);
+  s.warnings[static_cast<int>(Stage::kMatched)] = std::move(mr.warnings);
+  return Status::kOk;
+}
+
 /** Runs one stage, turning exceptions (allocation failure, bugs) into a Status. */
 Status RunOne(State& s, Stage st, const ProgressFn& progress) {
   try {
@@ -256,6 +277,7 @@ Status RunOne(State& s, Stage st, const ProgressFn& progress) {
       case Stage::kFeatures: return RunFeatures(s, progress);
       case Stage::kGrid: return RunGrid(s, progress);
       case Stage::kCore: return RunCore(s, progress);
+      case Stage::kMatched: return RunMatched(s, progress);
       default: break;
     }
     s.message = std::string("stage '") + StageName(st) + "' is not implemented in this build";

@@ -108,6 +108,28 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
   }
 }
 
+/** The matched stage's counts (README, "Report"). */
+void WriteMatching(JsonWriter& w, const Pipeline::State& s) {
+  if (!s.done[static_cast<int>(Stage::kMatched)]) return;
+  const match::MatchStats& m = s.match_stats;
+  w.Key("matching").BeginObject();
+  w.Key("boundary_nodes").Int(m.boundary_nodes);
+  w.Key("buffer_hexes").Int(m.boundary_quads);
+  w.Key("nodes_projected").Int(m.nodes_projected);
+  w.Key("by_ray").Int(m.by_ray);
+  w.Key("by_closest").Int(m.by_closest);
+  w.Key("unrestricted").Int(m.unrestricted);
+  w.Key("cv_total").Int(m.cv_total);
+  w.Key("cv_placed").Int(m.cv_placed);
+  w.Key("curves").Int(m.curves);
+  w.Key("cl_chains").Int(m.cl_chains);
+  w.Key("curve_nodes").Int(m.curve_nodes);
+  w.Key("three_on_quad").Int(m.three_on_quad);
+  w.Key("folds_before_repair").Int(m.folds_before_repair);
+  w.Key("unrepaired_folds").Int(m.unrepaired_folds);
+  w.EndObject();
+}
+
 void WriteStages(JsonWriter& w, const Pipeline::State& s) {
   w.Key("stages").BeginArray();
   for (const StageTiming& t : s.timings) {
@@ -145,6 +167,7 @@ std::string ReportJson(const Pipeline::State& s) {
   WriteOptions(w, s);
   WriteStages(w, s);
   WriteStageInfo(w, s);
+  WriteMatching(w, s);
   int last = -1;
   for (int i = 0; i < kStageCount; ++i)
     if (s.done[i] && s.meshes[i].HexCount() > 0) last = i;

@@ -11,6 +11,8 @@
 #include "core/field/field.h"
 #include "core/geometry/bvh.h"
 #include "core/grid/grid.h"
+#include "core/match/match.h"
+#include "core/mesh/node_constraints.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
 
@@ -50,6 +52,8 @@ struct Pipeline::State {
   GridInfo grid_info;
   grid::Grid grid;
   CoreInfo core_info;
+  match::MatchStats match_stats;             ///< the matched stage's counts (report `matching`)
+  mesh::NodeConstraints matched_constraints; ///< per node of meshes[kMatched], for the final stage
   std::array<HexMesh, kStageCount> meshes;
   std::array<std::vector<uint32_t>, kStageCount> boundary;  ///< BoundaryQuadsOf cache
   std::array<bool, kStageCount> boundary_done{};

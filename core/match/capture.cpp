@@ -1,0 +1,304 @@
+// Sharp-feature capture on the core's boundary quad graph, in the order of Gao, Shen and
+// Panozzo's feature-preserving octree hex meshing code (notes
+// ../shared/reference/matching-and-quality.md, section 2): each CV to one node, closed
+// curves split by pseudo-corners, each curve piece to a shortest path of boundary edges
+// whose cost grows with the distance to the curve (the notes' |e| (1 + a (d/h)^2)), nodes of
+// finished chains blocked for the later ones, chain nodes spread along the curve by arc
+// length. Simplified: no state-expanded search against three chain nodes on one quad (they
+// are counted instead), no local refinement when a chain cannot be found (warned instead).
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <string>
+#include <utility>
+
+#include "core/geometry/vec3.h"
+#include "core/match/match_internal.h"
+#include "core/mesh/node_constraints.h"
+
+namespace hex::match::internal {
+namespace {
+
+using geometry::Dot;
+using geometry::Length;
+using geometry::Sub;
+using mesh::NodeKind;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+double PointSegmentDistance(const Vec3& p, const Vec3& a, const Vec3& b) {
+  Vec3 ab = Sub(b, a), ap = Sub(p, a);
+  double l2 = Dot(ab, ab);
+  double t = l2 > 0 ? std::clamp(Dot(ap, ab) / l2, 0.0, 1.0) : 0.0;
+  Vec3 q{a[0] + t * ab[0] - p[0], a[1] + t * ab[1] - p[1], a[2] + t * ab[2] - p[2]};
+  return Length(q);
+}
+
+/** The point at arc length `at` along polyline q. */
+Vec3 PointAtLength(const std::vector<Vec3>& q, double at) {
+  for (std::size_t i = 0; i + 1 < q.size(); ++i) {
+    double l = Length(Sub(q[i + 1], q[i]));
+    if (at <= l || i + 2 == q.size()) {
+      double t = l > 0 ? std::clamp(at / l, 0.0, 1.0) : 0.0;
+      return {q[i][0] + t * (q[i + 1][0] - q[i][0]), q[i][1] + t * (q[i + 1][1] - q[i][1]),
+              q[i][2] + t * (q[i + 1][2] - q[i][2])};
+    }
+    at -= l;
+  }
+  return q.back();
+}
+
+double PolylineLength(const std::vector<Vec3>& q) {
+  double l = 0;
+  for (std::size_t i = 0; i + 1 < q.size(); ++i) l += Length(Sub(q[i + 1], q[i]));
+  return l;
+}
+
+/** Working state of the capture. */
+struct Work {
+  const BoundaryGraph& g;
+  const std::vector<Vec3>& prelim;
+  const MatchOptions& o;
+  PointGrid grid;
+  Capture cap;
+  std::vector<double> dist, cost;  ///< #B scratch (kInf when untouched)
+  std::vector<int32_t> prev;       ///< #B scratch
+  std::vector<uint32_t> touched;
+};
+
+/** The unclaimed node whose preliminary target is nearest p, with valence >= min_valence if
+ *  any such node is near; -1 when every node is claimed. */
+int32_t NearestFreeNode(Work& w, const Vec3& p, uint32_t min_valence) {
+  for (double r = w.grid.cell; r < 1e300; r *= 2) {
+    int32_t best[2] = {-1, -1};
+    double bd[2] = {kInf, kInf};
+    Vec3 lo{p[0] - r, p[1] - r, p[2] - r}, hi{p[0] + r, p[1] + r, p[2] + r};
+    VisitBox(w.grid, lo, hi, [&](uint32_t v) {
+      if (w.cap.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) return;
+      double d = Length(Sub(w.prelim[v], p));
+      int k = w.g.adj_off[v + 1] - w.g.adj_off[v] >= min_valence ? 0 : 1;
+      if (d < bd[k] || (d == bd[k] && static_cast<int32_t>(v) < best[k])) bd[k] = d, best[k] = v;
+    });
+    if (best[0] >= 0 && bd[0] <= r) return best[0];
+    if (r > 64 * w.grid.cell && best[1] >= 0 && bd[1] <= r) return best[1];
+    if (r > 1e6 * w.grid.cell) break;
+  }
+  return -1;
+}
+
+/** Curves ending at each CV (a closed curve through it counts twice). */
+std::vector<uint32_t> CurvesAtCorners(const features::Features& f) {
+  std::vector<uint32_t> n(f.corners.size(), 0);
+  auto bump = [&](uint32_t vtx) {
+    auto it = std::lower_bound(f.corners.begin(), f.corners.end(), vtx);
+    if (it != f.corners.end() && *it == vtx) ++n[it - f.corners.begin()];
+  };
+  for (std::size_t c = 0; c + 1 < f.curve_offsets.size(); ++c) {
+    bump(f.curve_vertices[f.curve_offsets[c]]);
+    bump(f.curve_vertices[f.curve_offsets[c + 1] - 1]);
+  }
+  return n;
+}
+
+void PlaceCorners(Work& w, const Surface& s, const features::Features& f) {
+  std::vector<uint32_t> valence = CurvesAtCorners(f);
+  w.cap.corner_node.assign(f.corners.size(), -1);
+  for (std::size_t c = 0; c < f.corners.size(); ++c) {
+    Vec3 p = geometry::Point(s, f.corners[c]);
+    int32_t v = NearestFreeNode(w, p, valence[c]);
+    if (v < 0) continue;
+    w.cap.corner_node[c] = v;
+    w.cap.kind[v] = static_cast<uint8_t>(NodeKind::kCorner);
+    w.cap.id[v] = static_cast<uint32_t>(c);
+    w.cap.point[v] = p;
+  }
+}
+
+void ResetScratch(Work& w) {
+  for (uint32_t v : w.touched) w.dist[v] = w.cost[v] = kInf, w.prev[v] = -1;
+  w.touched.clear();
+}
+
+/** Distance from each node's preliminary target to polyline q, for nodes within r of it
+ *  (others stay kInf). Long segments are cut so each box query stays small. */
+void CurveDistances(Work& w, const std::vector<Vec3>& q, double r) {
+  for (std::size_t i = 0; i + 1 < q.size(); ++i) {
+    double len = Length(Sub(q[i + 1], q[i]));
+    int parts = std::max(1, static_cast<int>(std::ceil(len / w.grid.cell)));
+    parts = std::min(parts, 1 << 20);
+    for (int k = 0; k < parts; ++k) {
+      Vec3 a, b, lo, hi;
+      for (int d = 0; d < 3; ++d) {
+        a[d] = q[i][d] + (q[i + 1][d] - q[i][d]) * k / parts;
+        b[d] = q[i][d] + (q[i + 1][d] - q[i][d]) * (k + 1) / parts;
+        lo[d] = std::min(a[d], b[d]) - r;
+        hi[d] = std::max(a[d], b[d]) + r;
+      }
+      VisitBox(w.grid, lo, hi, [&](uint32_t v) {
+        double d = PointSegmentDistance(w.prelim[v], a, b);
+        if (d > r || d >= w.dist[v]) return;
+        if (w.dist[v] == kInf) w.touched.push_back(v);
+        w.dist[v] = d;
+      });
+    }
+  }
+}
+
+/** Dijkstra from s to t over nodes with a finite curve distance that are free (or t).
+ *  The path s..t, or empty. Ties break on node ids, so the answer is the same on every
+ *  standard library. */
+std::vector<uint32_t> ShortestChain(Work& w, uint32_t s, uint32_t t) {
+  using Item = std::pair<double, uint32_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  w.cost[s] = 0;
+  heap.push({0, s});
+  while (!heap.empty()) {
+    auto [c, u] = heap.top();
+    heap.pop();
+    if (c > w.cost[u]) continue;
+    if (u == t) break;
+    for (uint32_t e = w.g.adj_off[u]; e < w.g.adj_off[u + 1]; ++e) {
+      uint32_t v = w.g.adj[e];
+      if (w.dist[v] == kInf) continue;
+      if (v != t && w.cap.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) continue;
+      double hm = 0.5 * (w.g.h[u] + w.g.h[v]);
+      double dm = 0.5 * (w.dist[u] + w.dist[v]) / (hm > 0 ? hm : 1);
+      double nc = c + Length(Sub(w.g.pos[v], w.g.pos[u])) * (1 + w.o.curve_weight * dm * dm);
+      if (nc < w.cost[v]) {
+        w.cost[v] = nc;
+        w.prev[v] = static_cast<int32_t>(u);
+        heap.push({nc, v});
+      }
+    }
+  }
+  std::vector<uint32_t> path;
+  if (w.cost[t] == kInf) return path;
+  for (int32_t v = static_cast<int32_t>(t); v >= 0; v = w.prev[v]) path.push_back(v);
+  std::reverse(path.begin(), path.end());
+  return path;
+}
+
+/** Claims the chain's inner nodes for curve c, spread along q by arc length. */
+void ClaimChain(Work& w, const std::vector<uint32_t>& path, const std::vector<Vec3>& q, uint32_t c) {
+  std::vector<double> at(path.size(), 0);
+  for (std::size_t i = 1; i < path.size(); ++i)
+    at[i] = at[i - 1] + Length(Sub(w.g.pos[path[i]], w.g.pos[path[i - 1]]));
+  double total = PolylineLength(q), chain = at.back() > 0 ? at.back() : 1;
+  for (std::size_t i = 1; i + 1 < path.size(); ++i) {
+    uint32_t v = path[i];
+    w.cap.kind[v] = static_cast<uint8_t>(NodeKind::kCurve);
+    w.cap.id[v] = c;
+    w.cap.point[v] = PointAtLength(q, total * at[i] / chain);
+  }
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    w.cap.chain_edges.push_back(EdgeKey(path[i], path[i + 1]));
+    w.cap.chain_curve.push_back(c);
+  }
+}
+
+/** Finds and claims the chain of one curve piece between nodes s and t; false if none. */
+bool TracePiece(Work& w, const std::vector<Vec3>& q, uint32_t s, uint32_t t, uint32_t c) {
+  double r = 2 * std::max(w.g.h[s], w.g.h[t]);
+  for (int attempt = 0; attempt < 4; ++attempt, r *= 2) {
+    ResetScratch(w);
+    CurveDistances(w, q, r);
+    for (uint32_t v : {s, t})
+      if (w.dist[v] == kInf) w.dist[v] = r, w.touched.push_back(v);
+    std::vector<uint32_t> path = ShortestChain(w, s, t);
+    if (!path.empty()) {
+      ClaimChain(w, path, q, c);
+      ResetScratch(w);
+      return true;
+    }
+  }
+  ResetScratch(w);
+  return false;
+}
+
+/** Node of curve vertex `vtx`: its CV node, or a new pseudo-corner (kCurve) near it. */
+int32_t EndNode(Work& w, const Surface& s, const features::Features& f, uint32_t vtx, uint32_t c) {
+  auto it = std::lower_bound(f.corners.begin(), f.corners.end(), vtx);
+  if (it != f.corners.end() && *it == vtx) return w.cap.corner_node[it - f.corners.begin()];
+  Vec3 p = geometry::Point(s, vtx);
+  int32_t v = NearestFreeNode(w, p, 2);
+  if (v < 0) return -1;
+  w.cap.kind[v] = static_cast<uint8_t>(NodeKind::kCurve);
+  w.cap.id[v] = c;
+  w.cap.point[v] = p;
+  return v;
+}
+
+/** Traces curve c (closed curves in two pieces, split at their middle vertex). */
+bool TraceCurve(Work& w, const Surface& s, const features::Features& f, uint32_t c) {
+  uint32_t b = f.curve_offsets[c], e = f.curve_offsets[c + 1];
+  std::vector<uint32_t> cut = {b, e - 1};
+  if (f.curve_closed[c] || f.curve_vertices[b] == f.curve_vertices[e - 1]) cut = {b, b + (e - 1 - b) / 2, e - 1};
+  if (cut.size() == 3 && (cut[1] == b || cut[1] == e - 1)) return false;
+  std::vector<int32_t> node;
+  for (std::size_t k = 0; k < cut.size(); ++k) {
+    if (k + 1 == cut.size() && f.curve_vertices[cut[k]] == f.curve_vertices[cut[0]]) {
+      node.push_back(node[0]);
+      continue;
+    }
+    node.push_back(EndNode(w, s, f, f.curve_vertices[cut[k]], c));
+    if (node.back() < 0) return false;
+  }
+  bool ok = true;
+  for (std::size_t k = 0; k + 1 < cut.size(); ++k) {
+    std::vector<Vec3> q;
+    for (uint32_t i = cut[k]; i <= cut[k + 1]; ++i) q.push_back(geometry::Point(s, f.curve_vertices[i]));
+    ok = TracePiece(w, q, node[k], node[k + 1], c) && ok;
+  }
+  return ok;
+}
+
+/** Sorts the chain edges by key (with their curves); chains never share an edge. */
+void SortChainEdges(Capture& cap) {
+  std::vector<std::pair<uint64_t, uint32_t>> e(cap.chain_edges.size());
+  for (std::size_t i = 0; i < e.size(); ++i) e[i] = {cap.chain_edges[i], cap.chain_curve[i]};
+  std::sort(e.begin(), e.end());
+  for (std::size_t i = 0; i < e.size(); ++i) cap.chain_edges[i] = e[i].first, cap.chain_curve[i] = e[i].second;
+}
+
+double MedianEdge(const BoundaryGraph& g) {
+  std::vector<double> h = g.h;
+  if (h.empty()) return 1;
+  std::nth_element(h.begin(), h.begin() + h.size() / 2, h.end());
+  return h[h.size() / 2] > 0 ? h[h.size() / 2] : 1;
+}
+
+}  // namespace
+
+Capture CaptureFeatures(const BoundaryGraph& g, const Surface& s, const features::Features& f,
+                        const std::vector<Vec3>& prelim, const MatchOptions& o) {
+  Work w{g, prelim, o, BuildPointGrid(prelim, MedianEdge(g)), {}, {}, {}, {}, {}};
+  std::size_t n = g.NodeCount();
+  w.cap.kind.assign(n, static_cast<uint8_t>(NodeKind::kFree));
+  w.cap.id.assign(n, 0);
+  w.cap.point.assign(n, Vec3{0, 0, 0});
+  w.dist.assign(n, kInf);
+  w.cost.assign(n, kInf);
+  w.prev.assign(n, -1);
+  PlaceCorners(w, s, f);
+  std::vector<uint32_t> failed;
+  for (uint32_t c = 0; c < f.CurveCount(); ++c) {
+    if (TraceCurve(w, s, f, c))
+      ++w.cap.chains_ok;
+    else
+      failed.push_back(c);
+  }
+  SortChainEdges(w.cap);
+  if (!failed.empty()) {
+    std::string ids;
+    for (std::size_t i = 0; i < failed.size() && i < 8; ++i) ids += (i ? ", " : "") + std::to_string(failed[i]);
+    if (failed.size() > 8) ids += ", ...";
+    w.cap.warnings.push_back({"match_chain_failed",
+                              std::to_string(failed.size()) + " of " + std::to_string(f.CurveCount()) +
+                                  " feature curves got no complete chain of mesh edges (curves " + ids +
+                                  "); their nodes were projected onto the surface only"});
+  }
+  return std::move(w.cap);
+}
+
+}  // namespace hex::match::internal

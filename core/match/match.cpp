@@ -1,0 +1,272 @@
+// MatchBoundary: paper section 2.4 ("the corresponding mesh points of the nodes on the
+// surface of the core mesh are generated as the intersection points of the normal vectors
+// with the model surface ... the hexahedral elements in the surface-gap are constructed"),
+// with the feature capture of capture.cpp, patch-restricted projection and fold repair.
+#include "core/match/match.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <limits>
+#include <new>
+#include <string>
+#include <utility>
+
+#include "core/geometry/vec3.h"
+#include "core/match/match_internal.h"
+#include "core/mesh/hex_topology.h"
+
+namespace hex::match {
+namespace {
+
+using geometry::Length;
+using geometry::Sub;
+using internal::BoundaryGraph;
+using internal::Capture;
+using internal::Target;
+using internal::Vec3;
+using mesh::NodeKind;
+
+MatchResult Fail(Status st, std::string message) {
+  MatchResult r;
+  r.status = st;
+  r.message = std::move(message);
+  return r;
+}
+
+constexpr double kCleanShare = 0.5;  ///< a patch whose quads vote less than this for its SF is unclear
+
+/** Every boundary node's unrestricted target (whole surface). */
+std::vector<Target> PreliminaryTargets(const BoundaryGraph& g, const Surface& s,
+                                       const geometry::Bvh& bvh, const MatchOptions& o) {
+  std::vector<Target> t(g.NodeCount());
+  for (std::size_t i = 0; i < t.size(); ++i)
+    t[i] = internal::ProjectNode(bvh, s, nullptr, g.pos[i], g.normal[i], g.h[i], o);
+  return t;
+}
+
+bool IsChainEdge(const Capture& cap, uint32_t a, uint32_t b) {
+  return std::binary_search(cap.chain_edges.begin(), cap.chain_edges.end(), internal::EdgeKey(a, b));
+}
+
+/** Quad components cut by the chain edges, each labelled with the SF most of its quads'
+ *  centroid targets fall on; label[q] = that SF, or -1 when the vote is unclear. */
+std::vector<int32_t> PatchLabels(const BoundaryGraph& g, const Capture& cap,
+                                 const std::vector<Target>& pre, const Surface& s,
+                                 const features::Features& f, const geometry::Bvh& bvh) {
+  std::size_t nq = g.QuadCount();
+  std::vector<int32_t> vote(nq, -1), comp(nq, -1);
+  for (std::size_t q = 0; q < nq; ++q) {
+    Vec3 c{0, 0, 0};
+    for (int k = 0; k < 4; ++k)
+      for (int d = 0; d < 3; ++d) c[d] += 0.25 * pre[g.quads[4 * q + k]].point[d];
+    geometry::ClosestHit h = bvh.Closest(c);
+    if (h.triangle >= 0) vote[q] = static_cast<int32_t>(f.surface_id[h.triangle]);
+  }
+  std::vector<int32_t> label(nq, -1);
+  std::vector<uint32_t> stack, members;
+  for (std::size_t seed = 0; seed < nq; ++seed) {
+    if (comp[seed] >= 0) continue;
+    members.clear();
+    stack.assign(1, static_cast<uint32_t>(seed));
+    comp[seed] = static_cast<int32_t>(seed);
+    while (!stack.empty()) {
+      uint32_t q = stack.back();
+      stack.pop_back();
+      members.push_back(q);
+      for (int k = 0; k < 4; ++k) {
+        uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
+        if (IsChainEdge(cap, a, b)) continue;
+        int64_t o = internal::QuadAcross(g, q, a, b);
+        if (o >= 0 && comp[o] < 0) comp[o] = static_cast<int32_t>(seed), stack.push_back(static_cast<uint32_t>(o));
+      }
+    }
+    std::vector<int32_t> votes;
+    for (uint32_t q : members) votes.push_back(vote[q]);
+    std::sort(votes.begin(), votes.end());
+    int32_t best = -1;
+    std::size_t best_n = 0;
+    for (std::size_t i = 0; i < votes.size();) {
+      std::size_t j = i;
+      while (j < votes.size() && votes[j] == votes[i]) ++j;
+      if (votes[i] >= 0 && j - i > best_n) best = votes[i], best_n = j - i;
+      i = j;
+    }
+    if (best_n < kCleanShare * members.size()) best = -1;
+    for (uint32_t q : members) label[q] = best;
+  }
+  (void)s;
+  return label;
+}
+
+/** The SF every quad at node v lies on, or -1 when they disagree or are unclear. */
+int32_t NodePatch(const BoundaryGraph& g, const std::vector<int32_t>& label, uint32_t v) {
+  int32_t sf = -2;
+  for (uint32_t e = g.nq_off[v]; e < g.nq_off[v + 1]; ++e) {
+    int32_t l = label[g.nq[e]];
+    if (l < 0 || (sf != -2 && l != sf)) return -1;
+    sf = l;
+  }
+  return sf < 0 ? -1 : sf;
+}
+
+/** Targets of all outer nodes: CV and CL from the capture, the rest on their patch. */
+std::vector<Target> FinalTargets(const BoundaryGraph& g, const Capture& cap, const std::vector<int32_t>& label,
+                                 const std::vector<Target>& pre, const Surface& s, const features::Features& f,
+                                 internal::PatchIndex& patches, const MatchOptions& o, MatchStats* st) {
+  std::vector<Target> t(g.NodeCount());
+  for (uint32_t v = 0; v < g.NodeCount(); ++v) {
+    if (cap.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) {
+      t[v].point = cap.point[v];
+      t[v].kind = cap.kind[v];
+      t[v].id = cap.id[v];
+      continue;
+    }
+    int32_t sf = NodePatch(g, label, v);
+    if (sf >= 0) {
+      const geometry::Bvh& pb = internal::PatchBvh(patches, static_cast<uint32_t>(sf));
+      t[v] = internal::ProjectNode(pb, s, patches.triangles[sf].data(), g.pos[v], g.normal[v], g.h[v], o);
+    }
+    if (sf < 0 || t[v].triangle < 0) {
+      t[v] = pre[v];
+      ++st->unrestricted;
+    }
+    t[v].kind = static_cast<uint8_t>(NodeKind::kSurface);
+    t[v].id = t[v].triangle >= 0 ? f.surface_id[t[v].triangle] : 0;
+    ++st->nodes_projected;
+    ++(t[v].by_ray ? st->by_ray : st->by_closest);
+  }
+  return t;
+}
+
+/** Quads with two chain edges of one curve (3 of their nodes on that curve). */
+std::size_t ThreeOnQuad(const BoundaryGraph& g, const Capture& cap) {
+  std::size_t n = 0;
+  for (std::size_t q = 0; q < g.QuadCount(); ++q) {
+    std::vector<uint32_t> curves;
+    for (int k = 0; k < 4; ++k) {
+      uint64_t key = internal::EdgeKey(g.quads[4 * q + k], g.quads[4 * q + (k + 1) % 4]);
+      auto it = std::lower_bound(cap.chain_edges.begin(), cap.chain_edges.end(), key);
+      if (it != cap.chain_edges.end() && *it == key) curves.push_back(cap.chain_curve[it - cap.chain_edges.begin()]);
+    }
+    std::sort(curves.begin(), curves.end());
+    n += std::adjacent_find(curves.begin(), curves.end()) != curves.end();
+  }
+  return n;
+}
+
+/** Core plus buffer layer, and the node constraints. */
+void Assemble(const HexMesh& core, const BoundaryGraph& g, const std::vector<Target>& t, MatchResult* r) {
+  HexMesh& m = r->mesh;
+  std::size_t n0 = core.NodeCount(), nb = g.NodeCount();
+  m.positions = core.positions;
+  m.positions.reserve(3 * (n0 + nb));
+  for (const Target& x : t) m.positions.insert(m.positions.end(), x.point.begin(), x.point.end());
+  m.hexes = core.hexes;
+  m.level = core.level;
+  m.level.resize(core.HexCount(), 0);
+  m.origin.assign(core.HexCount(), static_cast<uint8_t>(HexOrigin::kCore));
+  for (std::size_t q = 0; q < g.QuadCount(); ++q) {
+    for (int k = 0; k < 4; ++k) m.hexes.push_back(g.node_of[g.quads[4 * q + k]]);
+    for (int k = 0; k < 4; ++k) m.hexes.push_back(static_cast<uint32_t>(n0 + g.quads[4 * q + k]));
+    m.level.push_back(static_cast<uint8_t>(g.quad_level[q]));
+    m.origin.push_back(static_cast<uint8_t>(HexOrigin::kBuffer));
+  }
+  r->constraints.kind.assign(n0 + nb, static_cast<uint8_t>(NodeKind::kFree));
+  r->constraints.id.assign(n0 + nb, 0);
+  for (std::size_t v = 0; v < nb; ++v) {
+    r->constraints.kind[n0 + v] = t[v].kind;
+    r->constraints.id[n0 + v] = t[v].id;
+  }
+}
+
+/** Fold repair; fills the fold counts and a warning for what is left. */
+void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Features& f,
+                 internal::PatchIndex& patches, const MatchOptions& o, std::vector<Target>& t,
+                 MatchResult* r) {
+  r->stats.folds_before_repair = internal::FoldedQuads(g, t).size();
+  std::vector<uint32_t> bad = internal::RepairFolds(g, s, f, patches, o.repair_rounds, t);
+  r->stats.unrepaired_folds = bad.size();
+  if (!bad.empty())
+    r->warnings.push_back({"match_folds", std::to_string(bad.size()) + " of " + std::to_string(g.QuadCount()) +
+                                              " buffer hexes still have a corner Jacobian <= 0 after " +
+                                              std::to_string(o.repair_rounds) +
+                                              " repair rounds (left to the quality stage)"});
+  if (getenv("HEXMESH_MATCH_DEBUG")) {
+    std::size_t feat = 0, thin = 0;
+    for (uint32_t q : bad) {
+      bool fe = false, th = false;
+      for (int k = 0; k < 4; ++k) {
+        uint32_t v = g.quads[4 * q + k];
+        fe |= t[v].kind != static_cast<uint8_t>(NodeKind::kSurface);
+        th |= Length(Sub(t[v].point, g.pos[v])) < 0.2 * g.h[v];
+      }
+      feat += fe;
+      thin += th;
+    }
+    fprintf(stderr, "folds %zu -> %zu: with feature node %zu, with thin node %zu\n",
+            r->stats.folds_before_repair, bad.size(), feat, thin);
+  }
+}
+
+MatchResult Match(const HexMesh& core, const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
+                  const MatchOptions& o, const FractionFn& progress) {
+  MatchResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  auto cancelled = [&](double x) {
+    if (getenv("HEXMESH_MATCH_DEBUG"))
+      fprintf(stderr, "match %.2f at %.3f s\n", x,
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    return progress && !progress(x);
+  };
+  BoundaryGraph g = internal::BuildBoundaryGraph(core, o.normal_smoothing);
+  r.stats.boundary_nodes = g.NodeCount();
+  r.stats.boundary_quads = g.QuadCount();
+  if (cancelled(0.1)) return Fail(Status::kCancelled, "cancelled");
+  std::vector<Target> pre = PreliminaryTargets(g, s, bvh, o);
+  if (cancelled(0.3)) return Fail(Status::kCancelled, "cancelled");
+  std::vector<internal::Vec3> pre_points(pre.size());
+  for (std::size_t i = 0; i < pre.size(); ++i) pre_points[i] = pre[i].point;
+  Capture cap = internal::CaptureFeatures(g, s, f, pre_points, o);
+  if (cancelled(0.6)) return Fail(Status::kCancelled, "cancelled");
+  r.stats.cv_total = f.corners.size();
+  r.stats.cv_placed = std::count_if(cap.corner_node.begin(), cap.corner_node.end(), [](int32_t v) { return v >= 0; });
+  r.stats.curves = f.CurveCount();
+  r.stats.cl_chains = cap.chains_ok;
+  r.stats.curve_nodes = std::count(cap.kind.begin(), cap.kind.end(), static_cast<uint8_t>(NodeKind::kCurve));
+  r.stats.three_on_quad = ThreeOnQuad(g, cap);
+  r.warnings = cap.warnings;
+  if (r.stats.cv_placed < r.stats.cv_total)
+    r.warnings.push_back({"match_cv_unplaced", std::to_string(r.stats.cv_total - r.stats.cv_placed) +
+                                                   " feature corners (CV) got no mesh node"});
+  std::vector<int32_t> label = PatchLabels(g, cap, pre, s, f, bvh);
+  internal::PatchIndex patches = internal::MakePatchIndex(s, f);
+  std::vector<Target> t = FinalTargets(g, cap, label, pre, s, f, patches, o, &r.stats);
+  if (cancelled(0.8)) return Fail(Status::kCancelled, "cancelled");
+  RepairFolds(g, s, f, patches, o, t, &r);
+  Assemble(core, g, t, &r);
+  return r;
+}
+
+}  // namespace
+
+MatchResult MatchBoundary(const HexMesh& core, const Surface& s, const features::Features& f,
+                          const geometry::Bvh& bvh, const MatchOptions& o, const FractionFn& progress) {
+  if (core.HexCount() == 0) return Fail(Status::kEmptyInput, "the core mesh is empty: nothing to match");
+  if (s.TriangleCount() == 0 || bvh.TriangleCount() == 0)
+    return Fail(Status::kEmptyInput, "the surface has no triangles to match the core to");
+  if (f.surface_id.size() != s.TriangleCount())
+    return Fail(Status::kInternal, "features were computed for another surface (" +
+                                       std::to_string(f.surface_id.size()) + " SF ids for " +
+                                       std::to_string(s.TriangleCount()) + " triangles)");
+  try {
+    return Match(core, s, f, bvh, o, progress);
+  } catch (const std::bad_alloc&) {
+    return Fail(Status::kInternal, "out of memory while matching the boundary");
+  }
+}
+
+}  // namespace hex::match
