@@ -61,15 +61,18 @@ std::size_t GrowSurfaces(const Surface& s, const std::vector<Vec>& normals,
   return next_id;
 }
 
-/** CL edges (a < b), sorted and unique: open, non-manifold, or between two SF.
- */
+/** CL edges (a < b), sorted and unique: open, non-manifold, between two SF, or
+ * sharper than the feature angle inside one SF (a crease that fades out, so
+ * the SF grows around its end). */
 std::vector<std::pair<uint32_t, uint32_t>> FeatureEdges(
-    const Surface& s, const std::vector<uint32_t>& sf) {
+    const Surface& s, const std::vector<uint32_t>& sf,
+    const std::vector<Vec>& normals, double cos_max) {
   std::vector<std::pair<uint32_t, uint32_t>> edges;
   for (std::size_t t = 0; t < s.TriangleCount(); ++t) {
     for (int k = 0; k < 3; ++k) {
       int32_t n = s.neighbors[3 * t + k];
-      if (n >= 0 && sf[n] == sf[t]) continue;
+      if (n >= 0 && sf[n] == sf[t] && Dot(normals[t], normals[n]) > cos_max)
+        continue;
       uint32_t a = s.triangles[3 * t + k], b = s.triangles[3 * t + (k + 1) % 3];
       edges.emplace_back(std::min(a, b), std::max(a, b));
     }
@@ -176,7 +179,7 @@ Features IdentifyFeatures(const Surface& s, const FeatureOptions& o) {
   const double cos_max = std::cos(o.feature_angle_deg * kPi / 180.0);
   std::vector<Vec> normals = TriangleNormals(s);
   f.surfaces = GrowSurfaces(s, normals, cos_max, &f.surface_id);
-  for (const auto& [a, b] : FeatureEdges(s, f.surface_id)) {
+  for (const auto& [a, b] : FeatureEdges(s, f.surface_id, normals, cos_max)) {
     f.edges.push_back(a);
     f.edges.push_back(b);
   }

@@ -7,7 +7,9 @@
 // between the two unit normals) is below the feature angle. Open and
 // non-manifold edges stop the growth.
 // CL: every edge not shared by two triangles of the same SF: edges between two
-// different SF, open edges and non-manifold edges.
+// different SF, open edges and non-manifold edges; and every manifold edge whose
+// dihedral angle is above the feature angle even inside one SF (a crease that
+// fades out: the SF grows around its end, so the crease ends in a CV there).
 // CV: vertices where 3 or more CL meet, ends of open chains (1 CL), and
 // vertices with exactly 2 CL where the polyline turns by more than the feature
 // angle.

@@ -136,7 +136,8 @@ Reference ReferenceCounts(const Surface& s, double angle_deg) {
         std::acos(std::clamp(Dot(n[ts[0]], n[ts[1]]), -1.0, 1.0)) * 180 / kPi >=
             angle_deg;
     r.dihedral_edges += dihedral;
-    if (ts.size() == 2 && find(ts[0]) == find(ts[1])) continue;
+    // A CL separates two SF, or is sharp inside one SF (a crease that fades out).
+    if (ts.size() == 2 && find(ts[0]) == find(ts[1]) && !dihedral) continue;
     ++r.feature_edges;
     cl_nbrs[e.first].push_back(e.second);
     cl_nbrs[e.second].push_back(e.first);
