@@ -303,11 +303,13 @@ function badgeText(name) {
   return `${fmtInt(hooks.last.meshHexes[name])} hex`;
 }
 
-/** The most advanced hex stage on by default (or the surface when no hex stage exists). */
+/** The most advanced hex stage on by default (or the surface when no hex stage exists); a
+    matched or final mesh fits the surface, so its CV and CL are drawn over it. */
 function applyDefaultViews() {
   const top = [...HEX_STAGES].reverse().find((s) => app.available[s]);
   let want = Object.fromEntries(VIEW_NAMES.map((n) => [n, false]));
   if (top) want[top] = true; else want.surface = app.available.surface;
+  if (top === 'matched' || top === 'final') want.features = !!app.available.features;
   if (app.userViews && VIEW_NAMES.some((n) => app.userViews[n] && app.available[n])) want = { ...app.userViews };
   for (const n of VIEW_NAMES) {
     viewer.state.visible[n] = !!(want[n] && app.available[n]);

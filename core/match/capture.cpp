@@ -179,6 +179,28 @@ std::vector<uint32_t> ShortestChain(Work& w, uint32_t s, uint32_t t) {
   return path;
 }
 
+bool Adjacent(const BoundaryGraph& g, uint32_t a, uint32_t b) {
+  return std::binary_search(g.adj.begin() + g.adj_off[a], g.adj.begin() + g.adj_off[a + 1], b);
+}
+
+/** Cuts detours: where path[i] and path[j] (j <= i + 3) share an edge, the nodes between
+ *  go (the cost may prefer walking around a quad near the curve, which would put all four
+ *  of its nodes on the curve). */
+void Shortcut(const BoundaryGraph& g, std::vector<uint32_t>& path) {
+  std::vector<uint32_t> out;
+  for (std::size_t i = 0; i < path.size();) {
+    out.push_back(path[i]);
+    std::size_t next = i + 1;
+    for (std::size_t j = std::min(i + 3, path.size() - 1); j >= i + 2 && j > i; --j)
+      if (Adjacent(g, path[i], path[j])) {
+        next = j;
+        break;
+      }
+    i = next;
+  }
+  path.swap(out);
+}
+
 /** Claims the chain's inner nodes for curve c, spread along q by arc length. */
 void ClaimChain(Work& w, const std::vector<uint32_t>& path, const std::vector<Vec3>& q, uint32_t c) {
   std::vector<double> at(path.size(), 0);
@@ -207,6 +229,7 @@ bool TracePiece(Work& w, const std::vector<Vec3>& q, uint32_t s, uint32_t t, uin
       if (w.dist[v] == kInf) w.dist[v] = r, w.touched.push_back(v);
     std::vector<uint32_t> path = ShortestChain(w, s, t);
     if (!path.empty()) {
+      Shortcut(w.g, path);
       ClaimChain(w, path, q, c);
       ResetScratch(w);
       return true;

@@ -142,9 +142,9 @@ std::vector<Target> FinalTargets(const BoundaryGraph& g, const Capture& cap, con
   return t;
 }
 
-/** Quads with two chain edges of one curve (3 of their nodes on that curve). */
-std::size_t ThreeOnQuad(const BoundaryGraph& g, const Capture& cap) {
-  std::size_t n = 0;
+/** 1 for the quads with two chain edges of one curve (3 of their nodes on that curve). */
+std::vector<uint8_t> ThreeOnQuad(const BoundaryGraph& g, const Capture& cap) {
+  std::vector<uint8_t> n(g.QuadCount(), 0);
   for (std::size_t q = 0; q < g.QuadCount(); ++q) {
     std::vector<uint32_t> curves;
     for (int k = 0; k < 4; ++k) {
@@ -153,7 +153,7 @@ std::size_t ThreeOnQuad(const BoundaryGraph& g, const Capture& cap) {
       if (it != cap.chain_edges.end() && *it == key) curves.push_back(cap.chain_curve[it - cap.chain_edges.begin()]);
     }
     std::sort(curves.begin(), curves.end());
-    n += std::adjacent_find(curves.begin(), curves.end()) != curves.end();
+    n[q] = std::adjacent_find(curves.begin(), curves.end()) != curves.end();
   }
   return n;
 }
@@ -185,8 +185,8 @@ void Assemble(const HexMesh& core, const BoundaryGraph& g, const std::vector<Tar
 
 /** Fold repair; fills the fold counts and a warning for what is left. */
 void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Features& f,
-                 internal::PatchIndex& patches, const MatchOptions& o, std::vector<Target>& t,
-                 MatchResult* r) {
+                 internal::PatchIndex& patches, const MatchOptions& o, const std::vector<uint8_t>& three,
+                 std::vector<Target>& t, MatchResult* r) {
   r->stats.folds_before_repair = internal::FoldedQuads(g, t).size();
   std::vector<uint32_t> bad = internal::RepairFolds(g, s, f, patches, o.repair_rounds, t);
   r->stats.unrepaired_folds = bad.size();
@@ -196,7 +196,7 @@ void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Featu
                                               std::to_string(o.repair_rounds) +
                                               " repair rounds (left to the quality stage)"});
   if (getenv("HEXMESH_MATCH_DEBUG")) {
-    std::size_t feat = 0, thin = 0;
+    std::size_t feat = 0, thin = 0, tq = 0;
     for (uint32_t q : bad) {
       bool fe = false, th = false;
       for (int k = 0; k < 4; ++k) {
@@ -206,9 +206,10 @@ void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Featu
       }
       feat += fe;
       thin += th;
+      tq += three[q];
     }
-    fprintf(stderr, "folds %zu -> %zu: with feature node %zu, with thin node %zu\n",
-            r->stats.folds_before_repair, bad.size(), feat, thin);
+    fprintf(stderr, "folds %zu -> %zu: with feature node %zu, with thin node %zu, three-on-quad %zu\n",
+            r->stats.folds_before_repair, bad.size(), feat, thin, tq);
   }
 }
 
@@ -237,7 +238,8 @@ MatchResult Match(const HexMesh& core, const Surface& s, const features::Feature
   r.stats.curves = f.CurveCount();
   r.stats.cl_chains = cap.chains_ok;
   r.stats.curve_nodes = std::count(cap.kind.begin(), cap.kind.end(), static_cast<uint8_t>(NodeKind::kCurve));
-  r.stats.three_on_quad = ThreeOnQuad(g, cap);
+  std::vector<uint8_t> three = ThreeOnQuad(g, cap);
+  r.stats.three_on_quad = std::count(three.begin(), three.end(), 1);
   r.warnings = cap.warnings;
   if (r.stats.cv_placed < r.stats.cv_total)
     r.warnings.push_back({"match_cv_unplaced", std::to_string(r.stats.cv_total - r.stats.cv_placed) +
@@ -246,7 +248,7 @@ MatchResult Match(const HexMesh& core, const Surface& s, const features::Feature
   internal::PatchIndex patches = internal::MakePatchIndex(s, f);
   std::vector<Target> t = FinalTargets(g, cap, label, pre, s, f, patches, o, &r.stats);
   if (cancelled(0.8)) return Fail(Status::kCancelled, "cancelled");
-  RepairFolds(g, s, f, patches, o, t, &r);
+  RepairFolds(g, s, f, patches, o, three, t, &r);
   Assemble(core, g, t, &r);
   return r;
 }

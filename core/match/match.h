@@ -32,7 +32,7 @@ struct MatchOptions {
   /// of the chain search: cost = |e| * (1 + curve_weight * (d / h)^2).
   double curve_weight = 20.0;
   /// Rounds of the fold repair (relaxing targets within their patch, then re-projecting).
-  int repair_rounds = 8;
+  int repair_rounds = 16;
 };
 
 struct MatchStats {

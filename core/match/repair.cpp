@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "core/geometry/vec3.h"
 #include "core/match/match_internal.h"
@@ -88,7 +89,15 @@ void ImproveNode(RepairContext& c, uint32_t v) {
   const Vec3 current = tv.point;
   Vec3 mean = NeighbourMean(c, v);
   Vec3 half{0.5 * (current[0] + mean[0]), 0.5 * (current[1] + mean[1]), 0.5 * (current[2] + mean[2])};
-  Vec3 cands[3] = {OnOwnSet(c, v, c.g.pos[v]), OnOwnSet(c, v, mean), OnOwnSet(c, v, half)};
+  std::vector<Vec3> cands = {OnOwnSet(c, v, c.g.pos[v]), OnOwnSet(c, v, mean), OnOwnSet(c, v, half)};
+  for (uint32_t e = c.g.adj_off[v]; e < c.g.adj_off[v + 1]; ++e) {
+    const Vec3& u = c.t[c.g.adj[e]].point;
+    for (double a : {0.2, 0.45}) {
+      Vec3 x{current[0] + a * (u[0] - current[0]), current[1] + a * (u[1] - current[1]),
+             current[2] + a * (u[2] - current[2])};
+      cands.push_back(OnOwnSet(c, v, x));
+    }
+  }
   double best = LocalScore(c, v);
   Vec3 best_point = current;
   for (const Vec3& x : cands) {

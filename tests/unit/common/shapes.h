@@ -105,4 +105,58 @@ inline Surface Sphere(std::array<double, 3> c, double r, int nu = 24, int nv = 1
   return s;
 }
 
+/** Prism over a simple polygon (counter-clockwise seen from +z, xy pairs) from z0 to z1:
+ * side quads as 2 triangles each, caps fanned from polygon vertex 0 (which must see every
+ * other vertex: any vertex of a convex polygon, the reflex vertex of an L). */
+inline Surface Prism(const std::vector<std::array<double, 2>>& poly, double z0, double z1) {
+  Surface s;
+  const uint32_t n = static_cast<uint32_t>(poly.size());
+  for (double z : {z0, z1})
+    for (const auto& p : poly) s.positions.insert(s.positions.end(), {p[0], p[1], z});
+  for (uint32_t i = 0; i < n; ++i) {
+    uint32_t j = (i + 1) % n;
+    s.triangles.insert(s.triangles.end(), {i, j, j + n, i, j + n, i + n});
+  }
+  for (uint32_t i = 1; i + 1 < n; ++i) {
+    s.triangles.insert(s.triangles.end(), {0u, i + 1, i});              // bottom, facing -z
+    s.triangles.insert(s.triangles.end(), {n, n + i, n + i + 1});        // top, facing +z
+  }
+  return s;
+}
+
+/** Regular n-gon of radius r around (cx, cy), counter-clockwise. */
+inline std::vector<std::array<double, 2>> RegularPolygon(int n, double r, double cx = 0,
+                                                        double cy = 0) {
+  std::vector<std::array<double, 2>> p;
+  for (int i = 0; i < n; ++i)
+    p.push_back({cx + r * std::cos(2 * M_PI * i / n), cy + r * std::sin(2 * M_PI * i / n)});
+  return p;
+}
+
+/** Block [lo, hi] with a square through hole [hole_lo, hole_hi] along z (the hole's xy
+ * inside the block's): a genus-1 closed surface, 8 triangles per cap, 2 per side face. */
+inline Surface BlockWithHole(std::array<double, 3> lo, std::array<double, 3> hi,
+                             std::array<double, 2> hole_lo, std::array<double, 2> hole_hi) {
+  Surface s;
+  const double ox[4] = {lo[0], hi[0], hi[0], lo[0]}, oy[4] = {lo[1], lo[1], hi[1], hi[1]};
+  const double ix[4] = {hole_lo[0], hole_hi[0], hole_hi[0], hole_lo[0]};
+  const double iy[4] = {hole_lo[1], hole_lo[1], hole_hi[1], hole_hi[1]};
+  // Vertex ids: outer ring 0-3 (bottom) 4-7 (top); inner ring 8-11 (bottom) 12-15 (top).
+  for (double z : {lo[2], hi[2]})
+    for (int i = 0; i < 4; ++i) s.positions.insert(s.positions.end(), {ox[i], oy[i], z});
+  for (double z : {lo[2], hi[2]})
+    for (int i = 0; i < 4; ++i) s.positions.insert(s.positions.end(), {ix[i], iy[i], z});
+  auto quad = [&](uint32_t a, uint32_t b, uint32_t c, uint32_t d) {
+    s.triangles.insert(s.triangles.end(), {a, b, c, a, c, d});
+  };
+  for (uint32_t i = 0; i < 4; ++i) {
+    uint32_t j = (i + 1) % 4;
+    quad(i, j, j + 4, i + 4);               // outer side, facing out
+    quad(8 + j, 8 + i, 12 + i, 12 + j);     // hole side, facing into the hole
+    quad(4 + i, 4 + j, 12 + j, 12 + i);     // top ring, facing +z
+    quad(j, i, 8 + i, 8 + j);               // bottom ring, facing -z
+  }
+  return s;
+}
+
 }  // namespace hex::testing

@@ -1,0 +1,338 @@
+// Boundary matching on generated shapes with known answers: a cube (8 corners on nodes, 12
+// edges on mesh edges, exact volume), a cylinder (closed rim chains), a block with a through
+// hole (genus 1) and an L-block (a re-entrant edge). The shapes sit off the grid planes so
+// the core stays strictly inside.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <set>
+#include <utility>
+#include <vector>
+
+#include "core/features/features.h"
+#include "core/geometry/bvh.h"
+#include "core/geometry/vec3.h"
+#include "core/grid/grid.h"
+#include "core/match/match.h"
+#include "core/mesh/core_mesh.h"
+#include "core/mesh/hex_topology.h"
+#include "core/mesh/node_constraints.h"
+#include "tests/unit/common/shapes.h"
+#include "tests/unit/common/surface_builder.h"
+
+namespace hex::match {
+namespace {
+
+using geometry::Vec3;
+using mesh::NodeKind;
+
+struct Case {
+  Surface s;
+  std::unique_ptr<geometry::Bvh> bvh;
+  features::Features f;
+  HexMesh core;
+  MatchResult r;
+};
+
+/** Surface -> features, uniform grid (level-0 edge h0, `level`), core, matched mesh. */
+std::unique_ptr<Case> RunCase(Surface s, double h0, int level) {
+  auto c = std::make_unique<Case>();
+  testing::FinishSurface(&s);
+  c->s = std::move(s);
+  c->bvh = std::make_unique<geometry::Bvh>(c->s);
+  c->f = features::IdentifyFeatures(c->s, {});
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), h0), level);
+  mesh::CoreResult cr = mesh::ExtractCore(g, c->s, *c->bvh);
+  EXPECT_EQ(cr.status, Status::kOk) << cr.message;
+  c->core = std::move(cr.mesh);
+  c->r = MatchBoundary(c->core, c->s, c->f, *c->bvh);
+  EXPECT_EQ(c->r.status, Status::kOk) << c->r.message;
+  return c;
+}
+
+Vec3 Node(const HexMesh& m, uint32_t v) {
+  return {m.positions[3 * v], m.positions[3 * v + 1], m.positions[3 * v + 2]};
+}
+
+double SegmentDistance(const Vec3& p, const Vec3& a, const Vec3& b) {
+  Vec3 ab = geometry::Sub(b, a);
+  double l2 = geometry::Dot(ab, ab);
+  double t = l2 > 0 ? std::clamp(geometry::Dot(geometry::Sub(p, a), ab) / l2, 0.0, 1.0) : 0.0;
+  return geometry::Length(geometry::Sub(p, {a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]}));
+}
+
+std::set<std::pair<uint32_t, uint32_t>> BoundaryEdges(const std::vector<uint32_t>& quads) {
+  std::set<std::pair<uint32_t, uint32_t>> e;
+  for (std::size_t q = 0; q < quads.size() / 4; ++q)
+    for (int k = 0; k < 4; ++k) {
+      uint32_t a = quads[4 * q + k], b = quads[4 * q + (k + 1) % 4];
+      e.insert({std::min(a, b), std::max(a, b)});
+    }
+  return e;
+}
+
+/** Largest distance from points sampled on segment [a, b] to the mesh's boundary edges. */
+double SegmentToEdges(const HexMesh& m, const std::set<std::pair<uint32_t, uint32_t>>& edges,
+                      const Vec3& a, const Vec3& b) {
+  double worst = 0;
+  for (int i = 0; i <= 40; ++i) {
+    double t = (i + 0.5) / 41.5;
+    Vec3 p{a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+    double best = 1e300;
+    for (const auto& [u, v] : edges) best = std::min(best, SegmentDistance(p, Node(m, u), Node(m, v)));
+    worst = std::max(worst, best);
+  }
+  return worst;
+}
+
+/** Every CL edge of the surface lies on mesh boundary edges within tol. */
+void ExpectCurvesOnEdges(const Case& c, double tol) {
+  auto quads = mesh::BoundaryQuads(c.r.mesh);
+  auto edges = BoundaryEdges(quads);
+  for (std::size_t e = 0; e < c.f.edge_curve.size(); ++e) {
+    Vec3 a = geometry::Point(c.s, c.f.edges[2 * e]), b = geometry::Point(c.s, c.f.edges[2 * e + 1]);
+    EXPECT_LE(SegmentToEdges(c.r.mesh, edges, a, b), tol) << "CL edge " << e << " of curve " << c.f.edge_curve[e];
+  }
+}
+
+/** Volume enclosed by the boundary quads (each split into two triangles). */
+double BoundaryVolume(const HexMesh& m) {
+  auto q = mesh::BoundaryQuads(m);
+  double v = 0;
+  for (std::size_t i = 0; i < q.size() / 4; ++i)
+    for (int t = 0; t < 2; ++t) {
+      Vec3 a = Node(m, q[4 * i]), b = Node(m, q[4 * i + 1 + t]), d = Node(m, q[4 * i + 2 + t]);
+      v += geometry::Dot(a, geometry::Cross(b, d)) / 6;
+    }
+  return v;
+}
+
+/** Closed 2-manifold boundary: each directed edge once, its reverse once. */
+void ExpectClosedManifold(const HexMesh& m) {
+  auto quads = mesh::BoundaryQuads(m);
+  std::map<std::pair<uint32_t, uint32_t>, int> directed;
+  for (std::size_t q = 0; q < quads.size() / 4; ++q)
+    for (int k = 0; k < 4; ++k) ++directed[{quads[4 * q + k], quads[4 * q + (k + 1) % 4]}];
+  for (const auto& [e, n] : directed) {
+    ASSERT_EQ(n, 1);
+    ASSERT_EQ(directed.count({e.second, e.first}), 1u);
+  }
+}
+
+/** Structure every result must have: sizes, origins, shared nodes, constraints. */
+void ExpectStructure(const Case& c) {
+  const HexMesh& m = c.r.mesh;
+  std::size_t nb = c.r.stats.boundary_nodes, nq = c.r.stats.boundary_quads;
+  EXPECT_EQ(nq, mesh::BoundaryQuads(c.core).size() / 4);
+  ASSERT_EQ(m.HexCount(), c.core.HexCount() + nq);
+  ASSERT_EQ(m.NodeCount(), c.core.NodeCount() + nb);
+  ASSERT_EQ(c.r.constraints.size(), m.NodeCount());
+  for (std::size_t h = 0; h < m.HexCount(); ++h)
+    EXPECT_EQ(m.origin[h], static_cast<uint8_t>(h < c.core.HexCount() ? HexOrigin::kCore : HexOrigin::kBuffer));
+  EXPECT_TRUE(std::equal(c.core.positions.begin(), c.core.positions.end(), m.positions.begin()));
+  ExpectClosedManifold(m);
+  // The outer boundary is exactly the outer nodes, and every one of them lies on the STL.
+  auto quads = mesh::BoundaryQuads(m);
+  std::set<uint32_t> outer(quads.begin(), quads.end());
+  EXPECT_EQ(outer.size(), nb);
+  for (uint32_t v = 0; v < m.NodeCount(); ++v) {
+    bool is_outer = v >= c.core.NodeCount();
+    EXPECT_EQ(outer.count(v), is_outer ? 1u : 0u);
+    EXPECT_EQ(c.r.constraints.kind[v] == static_cast<uint8_t>(NodeKind::kFree), !is_outer);
+    if (is_outer) {
+      EXPECT_LE(std::sqrt(c.bvh->Closest(Node(m, v)).distance2), 1e-9) << "node " << v;
+    }
+  }
+  std::size_t corners = 0, curves = 0;
+  for (uint8_t k : c.r.constraints.kind) {
+    corners += k == static_cast<uint8_t>(NodeKind::kCorner);
+    curves += k == static_cast<uint8_t>(NodeKind::kCurve);
+  }
+  EXPECT_EQ(corners, c.r.stats.cv_placed);
+  EXPECT_EQ(curves, c.r.stats.curve_nodes);
+  EXPECT_EQ(c.r.stats.nodes_projected + corners + curves, nb);
+}
+
+/** Corner and curve constraints point at the right feature: a CV node sits on its CV, a curve
+ *  node on its curve's polyline, a surface node on a triangle of its SF. */
+void ExpectConstraintsHold(const Case& c) {
+  const HexMesh& m = c.r.mesh;
+  std::set<uint32_t> cv_ids;
+  for (uint32_t v = c.core.NodeCount(); v < m.NodeCount(); ++v) {
+    Vec3 p = Node(m, v);
+    uint32_t id = c.r.constraints.id[v];
+    switch (static_cast<NodeKind>(c.r.constraints.kind[v])) {
+      case NodeKind::kCorner:
+        ASSERT_LT(id, c.f.corners.size());
+        EXPECT_TRUE(cv_ids.insert(id).second) << "CV " << id << " on two nodes";
+        EXPECT_LE(geometry::Length(geometry::Sub(p, geometry::Point(c.s, c.f.corners[id]))), 1e-12);
+        break;
+      case NodeKind::kCurve: {
+        ASSERT_LT(id, c.f.CurveCount());
+        double d = 1e300;
+        for (uint32_t i = c.f.curve_offsets[id]; i + 1 < c.f.curve_offsets[id + 1]; ++i)
+          d = std::min(d, SegmentDistance(p, geometry::Point(c.s, c.f.curve_vertices[i]),
+                                          geometry::Point(c.s, c.f.curve_vertices[i + 1])));
+        EXPECT_LE(d, 1e-9) << "curve node " << v << " off curve " << id;
+        break;
+      }
+      case NodeKind::kSurface: {
+        ASSERT_LT(id, c.f.surfaces);
+        Surface sub = c.s;
+        sub.triangles.clear();
+        for (std::size_t t = 0; t < c.s.TriangleCount(); ++t)
+          if (c.f.surface_id[t] == id)
+            sub.triangles.insert(sub.triangles.end(), &c.s.triangles[3 * t], &c.s.triangles[3 * t + 3]);
+        EXPECT_LE(std::sqrt(geometry::Bvh(sub).Closest(p).distance2), 1e-9) << "node " << v << " off SF " << id;
+        break;
+      }
+      default: ADD_FAILURE() << "outer node " << v << " is kFree";
+    }
+  }
+}
+
+/** No boundary quad straddles a sharp edge: its surface nodes all lie on one SF. */
+void ExpectQuadsOnOnePatch(const Case& c) {
+  auto quads = mesh::BoundaryQuads(c.r.mesh);
+  for (std::size_t q = 0; q < quads.size() / 4; ++q) {
+    std::set<uint32_t> sf;
+    for (int k = 0; k < 4; ++k)
+      if (c.r.constraints.kind[quads[4 * q + k]] == static_cast<uint8_t>(NodeKind::kSurface))
+        sf.insert(c.r.constraints.id[quads[4 * q + k]]);
+    EXPECT_LE(sf.size(), 1u) << "boundary quad " << q << " spans " << sf.size() << " SF";
+  }
+}
+
+/** Buffer hexes with a corner determinant <= 0, counted independently of the stage. */
+std::size_t FoldedBufferHexes(const Case& c) {
+  const HexMesh& m = c.r.mesh;
+  std::size_t n = 0;
+  for (std::size_t h = c.core.HexCount(); h < m.HexCount(); ++h) {
+    double worst = 1e300;
+    for (int k = 0; k < 8; ++k) {
+      Vec3 p = Node(m, m.hexes[8 * h + k]);
+      Vec3 e[3];
+      for (int j = 0; j < 3; ++j) e[j] = geometry::Sub(Node(m, m.hexes[8 * h + mesh::kCornerNeighbors[k][j]]), p);
+      worst = std::min(worst, geometry::Dot(e[0], geometry::Cross(e[1], e[2])));
+    }
+    n += !(worst > 0);
+  }
+  return n;
+}
+
+TEST(MatchTest, CubeCornersOnNodesEdgesOnEdgesExactVolume) {
+  auto c = RunCase(testing::Box({0.013, 0.021, 0.017}, {1.007, 0.993, 1.011}), 0.25, 1);
+  ExpectStructure(*c);
+  ExpectConstraintsHold(*c);
+  ExpectQuadsOnOnePatch(*c);
+  EXPECT_EQ(c->r.stats.cv_total, 8u);
+  EXPECT_EQ(c->r.stats.cv_placed, 8u);
+  EXPECT_EQ(c->r.stats.cl_chains, 12u);
+  ExpectCurvesOnEdges(*c, 1e-9);
+  double v = 0.994 * 0.972 * 0.994;
+  EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
+  EXPECT_EQ(c->r.stats.unrepaired_folds, 0u);
+  EXPECT_EQ(FoldedBufferHexes(*c), 0u);
+  EXPECT_EQ(c->r.stats.three_on_quad, 0u);
+}
+
+TEST(MatchTest, CylinderRimsAreClosedChains) {
+  const double r = 0.47, z0 = 0.031, z1 = 0.973;
+  auto c = RunCase(testing::Prism(testing::RegularPolygon(48, r, 0.51, 0.49), z0, z1), 0.25, 1);
+  ExpectStructure(*c);
+  ExpectConstraintsHold(*c);
+  ExpectQuadsOnOnePatch(*c);
+  ASSERT_EQ(c->f.CurveCount(), 2u);
+  EXPECT_EQ(c->r.stats.cv_total, 0u);
+  EXPECT_EQ(c->r.stats.cl_chains, 2u);
+  // Each rim's curve nodes are connected by boundary edges with no loose end (a closed chain).
+  // Not asserted: degree exactly 2. Where the two halves of a closed curve run side by side,
+  // or a chain turns inside a quad, a non-chain edge also joins two rim nodes (the stage counts
+  // those quads as three_on_quad; the spec's "never three nodes of one quad on one curve" is
+  // not met yet).
+  auto edges = BoundaryEdges(mesh::BoundaryQuads(c->r.mesh));
+  for (uint32_t curve = 0; curve < 2; ++curve) {
+    auto on = [&](uint32_t v) {
+      return c->r.constraints.kind[v] == static_cast<uint8_t>(NodeKind::kCurve) && c->r.constraints.id[v] == curve;
+    };
+    std::map<uint32_t, std::vector<uint32_t>> nbrs;
+    for (const auto& [a, b] : edges)
+      if (on(a) && on(b)) nbrs[a].push_back(b), nbrs[b].push_back(a);
+    ASSERT_GE(nbrs.size(), 12u);
+    for (const auto& [v, n] : nbrs) EXPECT_GE(n.size(), 2u) << "rim node " << v;
+    std::set<uint32_t> seen = {nbrs.begin()->first};
+    std::vector<uint32_t> stack = {nbrs.begin()->first};
+    while (!stack.empty()) {
+      uint32_t v = stack.back();
+      stack.pop_back();
+      for (uint32_t u : nbrs[v])
+        if (seen.insert(u).second) stack.push_back(u);
+    }
+    EXPECT_EQ(seen.size(), nbrs.size()) << "rim " << curve << " is not one connected chain";
+  }
+  // The rims lie on mesh edges up to the chord of the 48-gon's sides (0.0087 r would be one
+  // side's sagitta; a rim that missed would be about half a cell, 0.04, away).
+  ExpectCurvesOnEdges(*c, 0.01);
+  double area = 0.5 * 48 * r * r * std::sin(2 * M_PI / 48), v = area * (z1 - z0);
+  EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 0.01 * v);
+  EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
+}
+
+TEST(MatchTest, BlockWithThroughHoleKeepsGenusAndEdges) {
+  auto c = RunCase(testing::BlockWithHole({0.02, 0.03, 0.011}, {2.98, 2.97, 0.991}, {1.01, 0.99}, {1.99, 2.02}),
+               0.5, 1);
+  ExpectStructure(*c);
+  ExpectConstraintsHold(*c);
+  ExpectQuadsOnOnePatch(*c);
+  EXPECT_EQ(c->r.stats.cv_placed, 16u);
+  EXPECT_EQ(c->r.stats.cl_chains, 24u);
+  ExpectCurvesOnEdges(*c, 1e-9);
+  auto quads = mesh::BoundaryQuads(c->r.mesh);
+  std::set<uint32_t> nodes(quads.begin(), quads.end());
+  long euler = long(nodes.size()) - long(BoundaryEdges(quads).size()) + long(quads.size() / 4);
+  EXPECT_EQ(euler, 0);  // a torus
+  double v = (2.96 * 2.94 - 0.98 * 1.03) * 0.98;
+  EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
+  EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
+}
+
+TEST(MatchTest, LBlockCapturesTheReentrantEdge) {
+  const double x = 0.013, y = 0.021;
+  std::vector<std::array<double, 2>> l = {{1 + x, 1 + y}, {1 + x, 2 + y}, {x, 2 + y},
+                                          {x, y},         {2 + x, y},     {2 + x, 1 + y}};
+  auto c = RunCase(testing::Prism(l, 0.011, 0.987), 0.5, 1);
+  ExpectStructure(*c);
+  ExpectConstraintsHold(*c);
+  ExpectQuadsOnOnePatch(*c);
+  EXPECT_EQ(c->r.stats.cv_placed, 12u);
+  EXPECT_EQ(c->r.stats.cl_chains, 18u);
+  ExpectCurvesOnEdges(*c, 1e-9);
+  auto edges = BoundaryEdges(mesh::BoundaryQuads(c->r.mesh));
+  EXPECT_LE(SegmentToEdges(c->r.mesh, edges, {1 + x, 1 + y, 0.011}, {1 + x, 1 + y, 0.987}), 1e-9);
+  double v = 3 * 0.976;
+  EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
+  EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
+}
+
+TEST(MatchTest, BadInputGivesAStatusNotACrash) {
+  Surface s = testing::Box({0, 0, 0}, {1, 1, 1});
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  features::Features f = features::IdentifyFeatures(s, {});
+  MatchResult empty = MatchBoundary(HexMesh{}, s, f, bvh);
+  EXPECT_EQ(empty.status, Status::kEmptyInput);
+  EXPECT_FALSE(empty.message.empty());
+  auto c = RunCase(testing::Box({0.013, 0.021, 0.017}, {1.007, 0.993, 1.011}), 0.25, 1);
+  features::Features other;
+  MatchResult mismatch = MatchBoundary(c->core, c->s, other, *c->bvh);
+  EXPECT_EQ(mismatch.status, Status::kInternal);
+  int calls = 0;
+  MatchResult cancelled = MatchBoundary(c->core, c->s, c->f, *c->bvh, {}, [&](double) { return ++calls < 2; });
+  EXPECT_EQ(cancelled.status, Status::kCancelled);
+}
+
+}  // namespace
+}  // namespace hex::match
