@@ -5,10 +5,7 @@
 #include "core/match/match.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <exception>
 #include <limits>
 #include <new>
@@ -185,8 +182,8 @@ void Assemble(const HexMesh& core, const BoundaryGraph& g, const std::vector<Tar
 
 /** Fold repair; fills the fold counts and a warning for what is left. */
 void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Features& f,
-                 internal::PatchIndex& patches, const MatchOptions& o, const std::vector<uint8_t>& three,
-                 std::vector<Target>& t, MatchResult* r) {
+                 internal::PatchIndex& patches, const MatchOptions& o, std::vector<Target>& t,
+                 MatchResult* r) {
   r->stats.folds_before_repair = internal::FoldedQuads(g, t).size();
   std::vector<uint32_t> bad = internal::RepairFolds(g, s, f, patches, o.repair_rounds, t);
   r->stats.unrepaired_folds = bad.size();
@@ -195,34 +192,12 @@ void RepairFolds(const BoundaryGraph& g, const Surface& s, const features::Featu
                                               " buffer hexes still have a corner Jacobian <= 0 after " +
                                               std::to_string(o.repair_rounds) +
                                               " repair rounds (left to the quality stage)"});
-  if (getenv("HEXMESH_MATCH_DEBUG")) {
-    std::size_t feat = 0, thin = 0, tq = 0;
-    for (uint32_t q : bad) {
-      bool fe = false, th = false;
-      for (int k = 0; k < 4; ++k) {
-        uint32_t v = g.quads[4 * q + k];
-        fe |= t[v].kind != static_cast<uint8_t>(NodeKind::kSurface);
-        th |= Length(Sub(t[v].point, g.pos[v])) < 0.2 * g.h[v];
-      }
-      feat += fe;
-      thin += th;
-      tq += three[q];
-    }
-    fprintf(stderr, "folds %zu -> %zu: with feature node %zu, with thin node %zu, three-on-quad %zu\n",
-            r->stats.folds_before_repair, bad.size(), feat, thin, tq);
-  }
 }
 
 MatchResult Match(const HexMesh& core, const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                   const MatchOptions& o, const FractionFn& progress) {
   MatchResult r;
-  auto t0 = std::chrono::steady_clock::now();
-  auto cancelled = [&](double x) {
-    if (getenv("HEXMESH_MATCH_DEBUG"))
-      fprintf(stderr, "match %.2f at %.3f s\n", x,
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    return progress && !progress(x);
-  };
+  auto cancelled = [&](double x) { return progress && !progress(x); };
   BoundaryGraph g = internal::BuildBoundaryGraph(core, o.normal_smoothing);
   r.stats.boundary_nodes = g.NodeCount();
   r.stats.boundary_quads = g.QuadCount();
@@ -248,7 +223,7 @@ MatchResult Match(const HexMesh& core, const Surface& s, const features::Feature
   internal::PatchIndex patches = internal::MakePatchIndex(s, f);
   std::vector<Target> t = FinalTargets(g, cap, label, pre, s, f, patches, o, &r.stats);
   if (cancelled(0.8)) return Fail(Status::kCancelled, "cancelled");
-  RepairFolds(g, s, f, patches, o, three, t, &r);
+  RepairFolds(g, s, f, patches, o, t, &r);
   Assemble(core, g, t, &r);
   return r;
 }

@@ -1,0 +1,132 @@
+// The matched stage on two public CAD models at the default options, against the judge's
+// targets (../shared/eval/judge.py, issue 11), measured here independently of the stage:
+// every boundary node on the STL, two-sided distance <= 0.5% of the diagonal, volume within
+// 1%, >= 95% of the sharp-edge length (dihedral > 30 degrees) on mesh boundary edges, and a
+// closed 2-manifold boundary.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/geometry/bvh.h"
+#include "core/geometry/vec3.h"
+#include "core/mesh/core_mesh.h"
+#include "core/pipeline/pipeline.h"
+
+namespace hex::pipeline {
+namespace {
+
+using geometry::Vec3;
+
+Vec3 At(const std::vector<double>& p, uint32_t v) { return {p[3 * v], p[3 * v + 1], p[3 * v + 2]}; }
+
+/** The boundary quads as a triangle surface (2 per quad); edges as thin slivers when `edges`. */
+Surface BoundarySurface(const HexMesh& m, const std::vector<uint32_t>& q, bool edges, double eps) {
+  Surface s;
+  s.positions = m.positions;
+  if (!edges) {
+    for (std::size_t i = 0; i < q.size() / 4; ++i)
+      s.triangles.insert(s.triangles.end(), {q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i], q[4 * i + 2], q[4 * i + 3]});
+    return s;
+  }
+  for (std::size_t i = 0; i < q.size() / 4; ++i)
+    for (int k = 0; k < 4; ++k) {
+      uint32_t a = q[4 * i + k], b = q[4 * i + (k + 1) % 4];
+      if (a > b) continue;  // each edge once (the other quad has it the other way round)
+      Vec3 pb = At(m.positions, b);
+      uint32_t c = static_cast<uint32_t>(s.positions.size() / 3);
+      s.positions.insert(s.positions.end(), {pb[0] + eps, pb[1] + eps, pb[2] + eps});
+      s.triangles.insert(s.triangles.end(), {a, b, c});
+    }
+  return s;
+}
+
+double Diagonal(const Box3& b) {
+  return std::sqrt(std::pow(b.max[0] - b.min[0], 2) + std::pow(b.max[1] - b.min[1], 2) +
+                   std::pow(b.max[2] - b.min[2], 2));
+}
+
+/** Share of the sharp-edge length of s within tol of the mesh's boundary edges. */
+double FeatureFraction(const Surface& s, const geometry::Bvh& edge_bvh, double tol) {
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> edges;
+  for (uint32_t t = 0; t < s.TriangleCount(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = s.triangles[3 * t + k], b = s.triangles[3 * t + (k + 1) % 3];
+      edges[{std::min(a, b), std::max(a, b)}].push_back(t);
+    }
+  auto normal = [&](uint32_t t) {
+    Vec3 a = At(s.positions, s.triangles[3 * t]);
+    Vec3 n = geometry::Cross(geometry::Sub(At(s.positions, s.triangles[3 * t + 1]), a),
+                             geometry::Sub(At(s.positions, s.triangles[3 * t + 2]), a));
+    double l = geometry::Length(n);
+    return Vec3{n[0] / l, n[1] / l, n[2] / l};
+  };
+  double total = 0, hit = 0;
+  for (const auto& [e, ts] : edges) {
+    if (ts.size() != 2 || geometry::Dot(normal(ts[0]), normal(ts[1])) > std::cos(30 * M_PI / 180)) continue;
+    Vec3 a = At(s.positions, e.first), b = At(s.positions, e.second);
+    double len = geometry::Length(geometry::Sub(b, a));
+    const int n = 8;
+    for (int i = 0; i < n; ++i) {
+      double t = (i + 0.5) / n;
+      Vec3 p{a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+      total += len / n;
+      if (std::sqrt(edge_bvh.Closest(p).distance2) <= tol) hit += len / n;
+    }
+  }
+  return total > 0 ? hit / total : 1;
+}
+
+void CheckModel(const std::string& name) {
+  std::ifstream in(std::string(HEXMESH_SHARED_DIR) + "/corpus/public/" + name, std::ios::binary);
+  ASSERT_TRUE(in) << name;
+  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Pipeline p;
+  ASSERT_EQ(p.Load(bytes.data(), bytes.size(), name), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(p.RunTo(Stage::kMatched), Status::kOk) << p.LastMessage();
+  ASSERT_TRUE(p.Done(Stage::kMatched));
+  EXPECT_NE(p.ReportJson().find("\"matching\""), std::string::npos);
+  const HexMesh& m = p.MeshOf(Stage::kMatched);
+  const Surface& s = p.InputSurface();
+  const double diag = Diagonal(p.InputStats().bbox);
+  std::vector<uint32_t> q = mesh::BoundaryQuads(m);
+  ASSERT_FALSE(q.empty());
+  std::map<std::pair<uint32_t, uint32_t>, int> directed;
+  for (std::size_t i = 0; i < q.size() / 4; ++i)
+    for (int k = 0; k < 4; ++k) ++directed[{q[4 * i + k], q[4 * i + (k + 1) % 4]}];
+  for (const auto& [e, n] : directed) ASSERT_TRUE(n == 1 && directed.count({e.second, e.first})) << name;
+  geometry::Bvh stl(s);
+  double node_far = 0, volume = 0;
+  for (uint32_t v : q) node_far = std::max(node_far, std::sqrt(stl.Closest(At(m.positions, v)).distance2));
+  EXPECT_LE(node_far, 1e-6 * diag) << name << ": a boundary node off the STL";
+  Surface bs = BoundarySurface(m, q, false, 0);
+  for (std::size_t t = 0; t < bs.TriangleCount(); ++t) {
+    Vec3 a = At(bs.positions, bs.triangles[3 * t]), b = At(bs.positions, bs.triangles[3 * t + 1]),
+         c = At(bs.positions, bs.triangles[3 * t + 2]);
+    volume += geometry::Dot(a, geometry::Cross(b, c)) / 6;
+  }
+  EXPECT_NEAR(volume / p.InputStats().volume, 1.0, 0.01) << name;
+  geometry::Bvh mesh_bvh(bs);
+  double far = 0;
+  for (uint32_t v = 0; v < s.VertexCount(); ++v) far = std::max(far, std::sqrt(mesh_bvh.Closest(At(s.positions, v)).distance2));
+  for (std::size_t t = 0; t < bs.TriangleCount(); ++t) {
+    Vec3 c{0, 0, 0};
+    for (int k = 0; k < 3; ++k)
+      for (int d = 0; d < 3; ++d) c[d] += bs.positions[3 * bs.triangles[3 * t + k] + d] / 3;
+    far = std::max(far, std::sqrt(stl.Closest(c).distance2));
+  }
+  EXPECT_LE(far, 0.005 * diag) << name << ": distance between the mesh boundary and the STL";
+  geometry::Bvh edge_bvh(BoundarySurface(m, q, true, 1e-9 * diag));
+  EXPECT_GE(FeatureFraction(s, edge_bvh, 1e-3 * diag), 0.95) << name << ": sharp edges off mesh edges";
+}
+
+TEST(PipelineMatched, FandiskMeetsTheJudgeTargets) { CheckModel("fandisk.stl"); }
+TEST(PipelineMatched, JointMeetsTheJudgeTargets) { CheckModel("joint.stl"); }
+
+}  // namespace
+}  // namespace hex::pipeline
