@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 """Benchmark: the native pipeline on every public model, one table row per model
-(triangles, grid level, hexes, seconds per stage, total wall time)."""
+(triangles, grid level, hexes, seconds per stage, total wall time; for the matched stage
+also the core's boundary nodes, its microseconds per boundary node and its share of the
+stages' total)."""
 import json
 import os
 import subprocess
@@ -16,9 +18,10 @@ PUBLIC = os.path.join(SHARED, "corpus", "public")
 
 def main():
     models = sorted(f for f in os.listdir(PUBLIC) if f.endswith(".stl"))
-    stages = ["read", "features", "grid", "core"]
-    print("| model | triangles | level | hexes | " + " | ".join(s + " s" for s in stages) + " | wall s |")
-    print("|---" * (len(stages) + 5) + "|")
+    stages = ["read", "features", "grid", "core", "matched"]
+    print("| model | triangles | level | hexes | " + " | ".join(s + " s" for s in stages) +
+          " | boundary nodes | matched us/node | matched share | wall s |")
+    print("|---" * (len(stages) + 8) + "|")
     with tempfile.TemporaryDirectory() as tmp:
         for m in models:
             rep = os.path.join(tmp, "r.json")
@@ -31,9 +34,12 @@ def main():
                 continue
             r = json.load(open(rep))
             sec = {s["name"]: s["seconds"] for s in r["stages"]}
-            print("| %s | %d | %d | %d | %s | %.2f |" % (
+            nodes = r.get("matching", {}).get("boundary_nodes", 0)
+            per_node = 1e6 * sec.get("matched", 0) / nodes if nodes else 0
+            share = sec.get("matched", 0) / max(sum(sec.values()), 1e-12)
+            print("| %s | %d | %d | %d | %s | %d | %.1f | %.0f%% | %.2f |" % (
                 m[:-4], r["input"]["triangles"], r["grid"]["level"], r["mesh"]["hexes"],
-                " | ".join("%.3f" % sec.get(s, 0) for s in stages), wall))
+                " | ".join("%.3f" % sec.get(s, 0) for s in stages), nodes, per_node, 100 * share, wall))
 
 
 if __name__ == "__main__":
