@@ -166,6 +166,8 @@ void Assemble(const HexMesh& core, const BoundaryGraph& g, const std::vector<Tar
   m.level = core.level;
   m.level.resize(core.HexCount(), 0);
   m.origin.assign(core.HexCount(), static_cast<uint8_t>(HexOrigin::kCore));
+  m.templ = core.templ;  // buffer hexes: 0 (a plain cell, from no grid template)
+  if (!m.templ.empty()) m.templ.resize(core.HexCount() + g.QuadCount(), 0);
   for (std::size_t q = 0; q < g.QuadCount(); ++q) {
     for (int k = 0; k < 4; ++k) m.hexes.push_back(g.node_of[g.quads[4 * q + k]]);
     for (int k = 0; k < 4; ++k) m.hexes.push_back(static_cast<uint32_t>(n0 + g.quads[4 * q + k]));

@@ -56,7 +56,8 @@ struct MatchResult {
   Status status = Status::kOk;
   std::string message;
   /// Core hexes first (same order, origin kCore, their level), then one buffer hex per core
-  /// boundary quad (origin kBuffer, the level of the core hex under it). Nodes: the core's
+  /// boundary quad (origin kBuffer, the level of the core hex under it, template 0 when the
+  /// core has templates). Nodes: the core's
   /// nodes (same ids and positions), then one outer node per core boundary node, shared by
   /// every buffer hex at it: conforming, with no duplicate node.
   HexMesh mesh;

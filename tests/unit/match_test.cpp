@@ -16,6 +16,8 @@
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
 #include "core/grid/grid.h"
+#include "core/grid/refine.h"
+#include "core/mesh/conforming.h"
 #include "core/match/match.h"
 #include "core/mesh/core_mesh.h"
 #include "core/mesh/hex_topology.h"
@@ -313,6 +315,40 @@ TEST(MatchTest, LBlockCapturesTheReentrantEdge) {
   auto edges = BoundaryEdges(mesh::BoundaryQuads(c->r.mesh));
   EXPECT_LE(SegmentToEdges(c->r.mesh, edges, {1 + x, 1 + y, 0.011}, {1 + x, 1 + y, 0.987}), 1e-9);
   double v = 3 * 0.976;
+  EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
+  EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
+}
+
+TEST(MatchTest, MixedLevelCoreFromTheConformingAdaptiveGrid) {
+  auto c = std::make_unique<Case>();
+  c->s = testing::Box({0.013, 0.021, 0.017}, {2.007, 1.993, 2.011});
+  testing::FinishSurface(&c->s);
+  c->bvh = std::make_unique<geometry::Bvh>(c->s);
+  c->f = features::IdentifyFeatures(c->s, {});
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), 0.5), 0);
+  std::vector<uint32_t> corner_cells;  // refine the level-0 cells at the low x, y corner
+  for (uint32_t i = 0; i < g.cells.size(); ++i) {
+    Box3 b = grid::CellBoxAt(g.origin, g.coarse_size, g.cells[i]);
+    if (b.min[0] < 0.9 && b.min[1] < 0.9) corner_cells.push_back(i);
+  }
+  mesh::ConformingResult cg = mesh::BuildConformingGrid(grid::RefineCells(g, corner_cells));
+  ASSERT_EQ(cg.status, Status::kOk) << cg.message;
+  mesh::CoreOptions co;
+  co.margin = 0.3;
+  mesh::CoreResult cr = mesh::ExtractCore(cg.mesh, c->s, *c->bvh, co);
+  ASSERT_EQ(cr.status, Status::kOk) << cr.message;
+  c->core = std::move(cr.mesh);
+  c->r = MatchBoundary(c->core, c->s, c->f, *c->bvh);
+  ASSERT_EQ(c->r.status, Status::kOk) << c->r.message;
+  std::set<uint8_t> levels(c->r.mesh.level.begin() + c->core.HexCount(), c->r.mesh.level.end());
+  EXPECT_GE(levels.size(), 2u) << "the buffer layer should span several levels";
+  ExpectStructure(*c);
+  ExpectConstraintsHold(*c);
+  ExpectQuadsOnOnePatch(*c);
+  EXPECT_EQ(c->r.stats.cv_placed, 8u);
+  EXPECT_EQ(c->r.stats.cl_chains, 12u);
+  ExpectCurvesOnEdges(*c, 1e-9);
+  double v = 1.994 * 1.972 * 1.994;
   EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
   EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
 }
