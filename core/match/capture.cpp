@@ -67,22 +67,24 @@ struct Work {
   std::vector<uint32_t> touched;
 };
 
-/** The unclaimed node whose preliminary target is nearest p, with valence >= min_valence if
- *  any such node is near; -1 when every node is claimed. */
+/** The unclaimed node whose preliminary target is nearest p, preferring valence >=
+ *  min_valence, and no farther from p than twice its own edge length (a CV with no node that
+ *  close stays unplaced rather than pulling a far node over); -1 when there is none. The
+ *  search grows to 16 cells of the point grid. */
 int32_t NearestFreeNode(Work& w, const Vec3& p, uint32_t min_valence) {
-  for (double r = w.grid.cell; r < 1e300; r *= 2) {
+  for (double r = w.grid.cell; r <= 16 * w.grid.cell; r *= 2) {
     int32_t best[2] = {-1, -1};
     double bd[2] = {kInf, kInf};
     Vec3 lo{p[0] - r, p[1] - r, p[2] - r}, hi{p[0] + r, p[1] + r, p[2] + r};
     VisitBox(w.grid, lo, hi, [&](uint32_t v) {
       if (w.cap.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) return;
       double d = Length(Sub(w.prelim[v], p));
+      if (d > 2 * w.g.h[v]) return;
       int k = w.g.adj_off[v + 1] - w.g.adj_off[v] >= min_valence ? 0 : 1;
       if (d < bd[k] || (d == bd[k] && static_cast<int32_t>(v) < best[k])) bd[k] = d, best[k] = v;
     });
     if (best[0] >= 0 && bd[0] <= r) return best[0];
-    if (r > 64 * w.grid.cell && best[1] >= 0 && bd[1] <= r) return best[1];
-    if (r > 1e6 * w.grid.cell) break;
+    if (r * 2 > 16 * w.grid.cell) return best[0] >= 0 ? best[0] : best[1];
   }
   return -1;
 }
@@ -222,7 +224,7 @@ void ClaimChain(Work& w, const std::vector<uint32_t>& path, const std::vector<Ve
 /** Finds and claims the chain of one curve piece between nodes s and t; false if none. */
 bool TracePiece(Work& w, const std::vector<Vec3>& q, uint32_t s, uint32_t t, uint32_t c) {
   double r = 2 * std::max(w.g.h[s], w.g.h[t]);
-  for (int attempt = 0; attempt < 4; ++attempt, r *= 2) {
+  for (int attempt = 0; attempt < 3; ++attempt, r *= 2) {
     ResetScratch(w);
     CurveDistances(w, q, r);
     for (uint32_t v : {s, t})
