@@ -30,7 +30,7 @@ if(NOT EXISTS ${EIGEN3_INCLUDE_DIR}/Eigen/Core)
 endif()
 
 # Pipeline stages, in data-flow order; each is a folder of core/ and a library hexmesh_<stage>.
-set(HEXMESH_STAGES util io quality geometry features field grid mesh pipeline)
+set(HEXMESH_STAGES util io quality geometry features field grid mesh smooth pipeline)
 add_subdirectory(core)
 if(EMSCRIPTEN)
   add_subdirectory(wasm)

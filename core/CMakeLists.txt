@@ -1,6 +1,6 @@
 # One static library per pipeline stage (folder), so a stage and its tests build alone.
 # The dependency order below is the data flow: util <- io, quality <- geometry <- features
-# <- field <- grid <- mesh <- pipeline.
+# <- field <- grid <- mesh <- smooth <- pipeline.
 set(_deps_util)
 set(_deps_io util)
 set(_deps_quality util)
@@ -9,7 +9,8 @@ set(_deps_features util geometry)
 set(_deps_field util geometry features)
 set(_deps_grid util geometry field)
 set(_deps_mesh util geometry grid quality)
-set(_deps_pipeline util io quality geometry features field grid mesh)
+set(_deps_smooth util geometry features quality mesh)
+set(_deps_pipeline util io quality geometry features field grid mesh smooth)
 
 foreach(stage ${HEXMESH_STAGES})
   file(GLOB _src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/*.cpp)

@@ -11,3 +11,6 @@ endif()
 
 # The CLI sits at the top of the build tree: build/native/hexmesh.
 set_target_properties(hexmesh PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+add_executable(hexmesh_bench_smooth bench_smooth.cpp)
+target_link_libraries(hexmesh_bench_smooth PRIVATE hexmesh_core)

@@ -1,0 +1,725 @@
+#include "core/smooth/smooth.h"
+
+// Scalar Eigen only: vectorised reductions could round differently natively and in WASM.
+#define EIGEN_DONT_VECTORIZE
+#define EIGEN_DONT_PARALLELIZE
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <new>
+
+#include "core/geometry/vec3.h"
+#include "core/mesh/hex_topology.h"
+#include "core/quality/hex_quality.h"
+#include "core/smooth/projection.h"
+
+namespace hex::smooth {
+namespace {
+
+using geometry::Cross;
+using geometry::Dot;
+using geometry::Length;
+using geometry::Sub;
+using mesh::NodeKind;
+using quality::HexPoints;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+/** Internal kind of a curve node released to the whole surface (output as kSurface). */
+constexpr uint8_t kAnySurface = 4;
+
+Vec3 Add(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+Vec3 Scale(const Vec3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+
+/** The mesh being improved: positions, constraints, incidence and per-element quality. */
+struct Work {
+  const HexMesh* m = nullptr;
+  std::vector<double> pos;
+  std::vector<uint8_t> kind;
+  std::vector<uint32_t> id;
+  std::vector<CurvePos> cpos;          ///< #N, valid for curve nodes
+  std::vector<uint32_t> hex_off, inc;  ///< node -> incident hexes (CSR, ascending)
+  std::vector<double> sj;              ///< #H current scaled Jacobian (RateHex)
+  std::vector<float> cond;             ///< #H current condition (RateHex)
+  std::vector<uint8_t> moved;          ///< #N, node moved at least once
+  Projector* proj = nullptr;
+  ImproveStats* stats = nullptr;
+};
+
+Vec3 NodePos(const Work& w, uint32_t v) {
+  return {w.pos[3 * v], w.pos[3 * v + 1], w.pos[3 * v + 2]};
+}
+
+/** Node -> incident hex lists (a hex that repeats a node is listed once). */
+void BuildIncidence(Work& w) {
+  const HexMesh& m = *w.m;
+  const std::size_t n = m.NodeCount();
+  w.hex_off.assign(n + 1, 0);
+  for (std::size_t h = 0; h < m.HexCount(); ++h)
+    for (int i = 0; i < 8; ++i) ++w.hex_off[m.hexes[8 * h + i] + 1];
+  for (std::size_t v = 0; v < n; ++v) w.hex_off[v + 1] += w.hex_off[v];
+  std::vector<uint32_t> fill(w.hex_off.begin(), w.hex_off.end() - 1);
+  w.inc.assign(w.hex_off[n], 0);
+  for (uint32_t h = 0; h < m.HexCount(); ++h)
+    for (int i = 0; i < 8; ++i) {
+      const uint32_t v = m.hexes[8 * h + i];
+      if (fill[v] > w.hex_off[v] && w.inc[fill[v] - 1] == h) continue;
+      w.inc[fill[v]++] = h;
+    }
+  // Repeated nodes leave unused slots at the end of a list: mark them.
+  for (std::size_t v = 0; v < n; ++v)
+    for (uint32_t k = fill[v]; k < w.hex_off[v + 1]; ++k) w.inc[k] = UINT32_MAX;
+}
+
+/** Corners of hex h, with node v (if present) moved to x. */
+HexPoints Gather(const Work& w, uint32_t h, uint32_t v, const Vec3& x) {
+  HexPoints p;
+  for (int i = 0; i < 8; ++i) {
+    const uint32_t u = w.m->hexes[8 * h + i];
+    if (u == v) p[i] = x;
+    else p[i] = {w.pos[3 * u], w.pos[3 * u + 1], w.pos[3 * u + 2]};
+  }
+  return p;
+}
+
+/** Local index of node v in hex h (first occurrence), or -1. */
+int LocalIndex(const Work& w, uint32_t h, uint32_t v) {
+  for (int i = 0; i < 8; ++i)
+    if (w.m->hexes[8 * h + i] == v) return i;
+  return -1;
+}
+
+/** Calls f(h) for every hex incident to v. */
+template <class F>
+void ForHexes(const Work& w, uint32_t v, F&& f) {
+  for (uint32_t k = w.hex_off[v]; k < w.hex_off[v + 1]; ++k)
+    if (w.inc[k] != UINT32_MAX) f(w.inc[k]);
+}
+
+/** Edge neighbours of v, ascending, without repeats. */
+std::vector<uint32_t> Neighbours(const Work& w, uint32_t v) {
+  std::vector<uint32_t> nb;
+  ForHexes(w, v, [&](uint32_t h) {
+    const int i = LocalIndex(w, h, v);
+    for (int j : mesh::kCornerNeighbors[i]) {
+      const uint32_t u = w.m->hexes[8 * h + j];
+      if (u != v) nb.push_back(u);
+    }
+  });
+  std::sort(nb.begin(), nb.end());
+  nb.erase(std::unique(nb.begin(), nb.end()), nb.end());
+  return nb;
+}
+
+/** Mean length of the edges at v (0 if none). */
+double NodeScale(const Work& w, uint32_t v, const std::vector<uint32_t>& nb) {
+  if (nb.empty()) return 0;
+  const Vec3 x = NodePos(w, v);
+  double sum = 0;
+  for (uint32_t u : nb) sum += Length(Sub(NodePos(w, u), x));
+  return sum / static_cast<double>(nb.size());
+}
+
+/** kCornerEdge[c][i]: index in kHexEdges of the edge from corner c to its i-th neighbour. */
+constexpr std::array<std::array<int, 3>, 8> CornerEdges() {
+  std::array<std::array<int, 3>, 8> t{};
+  for (int c = 0; c < 8; ++c)
+    for (int i = 0; i < 3; ++i)
+      for (int e = 0; e < 12; ++e) {
+        const int a = mesh::kHexEdges[e][0], b = mesh::kHexEdges[e][1];
+        const int n = mesh::kCornerNeighbors[c][i];
+        if ((a == c && b == n) || (a == n && b == c)) t[c][i] = e;
+      }
+  return t;
+}
+constexpr std::array<std::array<int, 3>, 8> kCornerEdge = CornerEdges();
+
+/** What RateHex computes. */
+struct HexRate {
+  double sj = kInf;     ///< scaled Jacobian (8 corners and the centre; 0 for a zero edge)
+  double kappa2 = 0;    ///< sum of kappa^2 / 9 over the corners in the mask (inf if one <= 0)
+  double cond = 0;      ///< max corner kappa / 3 (only when want_cond; inf if singular)
+};
+
+/** Scaled Jacobian and condition of a hex as quality::ScaledJacobian / Condition define
+ * them, equal up to rounding, with each edge length computed once; plus the kappa^2
+ * objective over the corners in `mask` (bit c: corner c). The stage's inner loop; the
+ * report uses the quality:: functions. */
+HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond) {
+  HexRate r;
+  double l2[12];
+  bool zero_edge = false;
+  for (int e = 0; e < 12; ++e) {
+    const Vec3 d = Sub(p[mesh::kHexEdges[e][1]], p[mesh::kHexEdges[e][0]]);
+    l2[e] = Dot(d, d);
+    zero_edge = zero_edge || l2[e] <= 1e-30;
+  }
+  // Signed squares (det |det| / product of squared lengths) order like the scaled
+  // Jacobians themselves, so one square root at the end replaces twelve.
+  double min_s = kInf, max_k2 = 0;
+  for (int c = 0; c < 8; ++c) {
+    const bool in_mask = mask >> c & 1;
+    if (!in_mask && !want_sj && !want_cond) continue;
+    const int* n = mesh::kCornerNeighbors[c];
+    const int* ce = kCornerEdge[c].data();
+    const Vec3 a = Sub(p[n[0]], p[c]), b = Sub(p[n[1]], p[c]), d = Sub(p[n[2]], p[c]);
+    const Vec3 bd = Cross(b, d);
+    const double det = Dot(a, bd);
+    if (want_sj) min_s = std::min(min_s, det * std::fabs(det) / (l2[ce[0]] * l2[ce[1]] * l2[ce[2]]));
+    if (!in_mask && !want_cond) continue;
+    const Vec3 ab = Cross(a, b), da = Cross(d, a);
+    const double fa = l2[ce[0]] + l2[ce[1]] + l2[ce[2]];
+    const double k2 = det > 1e-30 ? fa * (Dot(ab, ab) + Dot(bd, bd) + Dot(da, da)) / (det * det) / 9.0 : kInf;
+    if (in_mask) r.kappa2 = det > 0 ? r.kappa2 + k2 : kInf;
+    max_k2 = std::max(max_k2, k2);
+  }
+  if (want_cond) r.cond = std::sqrt(max_k2);
+  if (!want_sj) return r;
+  const Vec3 e1 = Add(Add(Sub(p[1], p[0]), Sub(p[2], p[3])), Add(Sub(p[5], p[4]), Sub(p[6], p[7])));
+  const Vec3 e2 = Add(Add(Sub(p[3], p[0]), Sub(p[2], p[1])), Add(Sub(p[7], p[4]), Sub(p[6], p[5])));
+  const Vec3 e3 = Add(Add(Sub(p[4], p[0]), Sub(p[5], p[1])), Add(Sub(p[6], p[2]), Sub(p[7], p[3])));
+  const double l = Dot(e1, e1) * Dot(e2, e2) * Dot(e3, e3);
+  const double dc = Dot(e1, Cross(e2, e3));
+  if (l > 0) min_s = std::min(min_s, dc * std::fabs(dc) / l);
+  r.sj = min_s < 0 ? -std::sqrt(-min_s) : std::sqrt(min_s);
+  if (zero_edge || std::isnan(r.sj)) r.sj = 0;
+  return r;
+}
+
+/** Bit mask of the corners whose frame moves with local corner i: i and its neighbours. */
+unsigned MovingCorners(int i) {
+  const int* n = mesh::kCornerNeighbors[i];
+  return 1u << i | 1u << n[0] | 1u << n[1] | 1u << n[2];
+}
+
+/** Local quality around v with v at x: worst scaled Jacobian and the kappa objective. */
+struct LocalRate {
+  double min_sj = kInf;
+  double kappa = 0;
+};
+
+LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj) {
+  LocalRate r;
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexRate hr = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), want_sj, false);
+    r.min_sj = std::min(r.min_sj, hr.sj);
+    r.kappa = r.kappa < kInf ? r.kappa + hr.kappa2 : kInf;
+  });
+  return r;
+}
+
+/** Minimum scaled Jacobian of the hexes around v with v at x. */
+double LocalMinSj(const Work& w, uint32_t v, const Vec3& x) {
+  double q = kInf;
+  ForHexes(w, v, [&](uint32_t h) { q = std::min(q, RateHex(Gather(w, h, v, x), 0, true, false).sj); });
+  return q;
+}
+
+/** The current worst scaled Jacobian around v (from the per-hex cache). */
+double CachedMinSj(const Work& w, uint32_t v) {
+  double q = kInf;
+  ForHexes(w, v, [&](uint32_t h) { q = std::min(q, w.sj[h]); });
+  return q;
+}
+
+/** det of the corner frame c of p. */
+double CornerDet(const HexPoints& p, int c, Vec3* a, Vec3* b, Vec3* d) {
+  const int* n = mesh::kCornerNeighbors[c];
+  *a = Sub(p[n[0]], p[c]);
+  *b = Sub(p[n[1]], p[c]);
+  *d = Sub(p[n[2]], p[c]);
+  return Dot(*a, Cross(*b, *d));
+}
+
+/** Sum of kappa^2 / 9 over the corner frames of the hexes around v that move with v;
+ * infinite when one of them is not positive. */
+double LocalKappa(const Work& w, uint32_t v, const Vec3& x) { return RateLocal(w, v, x, false).kappa; }
+
+/** Knupp's untangling objective around v: sum of max(0, beta - alpha) over the corner
+ * determinants that move with v and the centre determinant / 64. */
+double LocalUntangle(const Work& w, uint32_t v, const Vec3& x, double beta) {
+  double sum = 0;
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexPoints p = Gather(w, h, v, x);
+    const int i = LocalIndex(w, h, v);
+    const int corners[4] = {i, mesh::kCornerNeighbors[i][0], mesh::kCornerNeighbors[i][1],
+                            mesh::kCornerNeighbors[i][2]};
+    for (int c : corners) {
+      Vec3 a, b, d;
+      sum += std::max(0.0, beta - CornerDet(p, c, &a, &b, &d));
+    }
+    const Vec3 e1 = Add(Add(Sub(p[1], p[0]), Sub(p[2], p[3])), Add(Sub(p[5], p[4]), Sub(p[6], p[7])));
+    const Vec3 e2 = Add(Add(Sub(p[3], p[0]), Sub(p[2], p[1])), Add(Sub(p[7], p[4]), Sub(p[6], p[5])));
+    const Vec3 e3 = Add(Add(Sub(p[4], p[0]), Sub(p[5], p[1])), Add(Sub(p[6], p[2]), Sub(p[7], p[3])));
+    sum += std::max(0.0, beta - Dot(e1, Cross(e2, e3)) / 64.0);
+  });
+  return sum;
+}
+
+/** The directions node v may move in (orthonormal; 3 free, 2 surface, 1 curve, 0 corner). */
+int MoveBasis(Work& w, uint32_t v, Vec3 basis[3]) {
+  const uint8_t k = w.kind[v];
+  if (k == static_cast<uint8_t>(NodeKind::kCorner)) return 0;
+  if (k == static_cast<uint8_t>(NodeKind::kFree)) {
+    basis[0] = {1, 0, 0};
+    basis[1] = {0, 1, 0};
+    basis[2] = {0, 0, 1};
+    return 3;
+  }
+  if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+    basis[0] = w.proj->Tangent(w.id[v], w.cpos[v]);
+    return 1;
+  }
+  Vec3 foot, n;
+  const Vec3 x = NodePos(w, v);
+  const bool ok = k == kAnySurface ? w.proj->OnSurface(x, &foot, &n)
+                                   : w.proj->OnPatch(w.id[v], x, &foot, &n);
+  if (!ok || Length(n) == 0) return 0;
+  const Vec3 t = std::fabs(n[0]) < 0.6 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+  Vec3 t1 = Cross(n, t);
+  t1 = Scale(t1, 1.0 / Length(t1));
+  basis[0] = t1;
+  basis[1] = Cross(n, t1);
+  return 2;
+}
+
+/** A constrained trial position of a node. */
+struct Trial {
+  Vec3 x{};
+  CurvePos cp;
+  bool ok = false;
+};
+
+/** x_v + d (d in the node's free directions), put back onto the node's constraint. */
+Trial Constrain(Work& w, uint32_t v, const Vec3& d) {
+  Trial t;
+  const Vec3 x = NodePos(w, v);
+  const uint8_t k = w.kind[v];
+  if (k == static_cast<uint8_t>(NodeKind::kFree)) {
+    t.x = Add(x, d);
+    t.ok = true;
+  } else if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+    const double s = Dot(d, w.proj->Tangent(w.id[v], w.cpos[v]));
+    t.cp = w.proj->Walk(w.id[v], w.cpos[v], s);
+    t.x = w.proj->Point(w.id[v], t.cp);
+    t.ok = true;
+  } else if (k != static_cast<uint8_t>(NodeKind::kCorner)) {
+    Vec3 n;
+    const Vec3 y = Add(x, d);
+    t.ok = k == kAnySurface ? w.proj->OnSurface(y, &t.x, &n) : w.proj->OnPatch(w.id[v], y, &t.x, &n);
+    // A jump across a thin wall to another part of the patch is not a small move.
+    if (t.ok && Length(Sub(t.x, x)) > 2 * Length(d) + 1e-300) t.ok = false;
+  }
+  return t;
+}
+
+/** Moves node v to an accepted trial and refreshes the quality of its hexes. */
+void Commit(Work& w, uint32_t v, const Trial& t) {
+  for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = t.x[a];
+  if (w.kind[v] == static_cast<uint8_t>(NodeKind::kCurve)) w.cpos[v] = t.cp;
+  if (!w.moved[v]) ++w.stats->nodes_moved;
+  w.moved[v] = 1;
+  ++w.stats->moves;
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
+    w.sj[h] = r.sj;
+    w.cond[h] = static_cast<float>(r.cond);
+  });
+}
+
+/** Tries v + t d for t = 1, 1/2, ... (halvings times); commits the first trial accepted
+ * by `accept(trial)`. */
+template <class Accept>
+bool LineSearch(Work& w, uint32_t v, const Vec3& d, int halvings, Accept&& accept) {
+  double t = 1;
+  for (int k = 0; k <= halvings; ++k, t *= 0.5) {
+    const Trial tr = Constrain(w, v, Scale(d, t));
+    if (tr.ok && accept(tr)) {
+      Commit(w, v, tr);
+      return true;
+    }
+  }
+  return false;
+}
+
+/** Finite-difference gradient (and Hessian) of f at x in the basis directions. */
+template <class F>
+bool FdDerivatives(F&& f, const Vec3& x, const Vec3* basis, int k, double h, double f0,
+                   Eigen::Vector3d* g, Eigen::Matrix3d* hess) {
+  double fp[3], fm[3];
+  for (int i = 0; i < k; ++i) {
+    fp[i] = f(Add(x, Scale(basis[i], h)));
+    fm[i] = f(Add(x, Scale(basis[i], -h)));
+    if (!std::isfinite(fp[i]) || !std::isfinite(fm[i])) return false;
+    (*g)(i) = (fp[i] - fm[i]) / (2 * h);
+    if (hess) (*hess)(i, i) = (fp[i] - 2 * f0 + fm[i]) / (h * h);
+  }
+  if (!hess) return true;
+  for (int i = 0; i < k; ++i)
+    for (int j = i + 1; j < k; ++j) {
+      const double fij = f(Add(x, Add(Scale(basis[i], h), Scale(basis[j], h))));
+      if (!std::isfinite(fij)) return false;
+      (*hess)(i, j) = (*hess)(j, i) = (fij - fp[i] - fp[j] + f0) / (h * h);
+    }
+  return true;
+}
+
+/** Back from basis coordinates to a 3D displacement. */
+Vec3 FromBasis(const Vec3* basis, int k, const Eigen::Vector3d& s) {
+  Vec3 d{0, 0, 0};
+  for (int i = 0; i < k; ++i) d = Add(d, Scale(basis[i], s(i)));
+  return d;
+}
+
+
+/** Norm of the first k entries. */
+double NormK(const Eigen::Vector3d& g, int k) {
+  double s = 0;
+  for (int i = 0; i < k; ++i) s += g(i) * g(i);
+  return std::sqrt(s);
+}
+
+/** d restricted to the basis directions. */
+Vec3 Tangential(const Vec3& d, const Vec3* basis, int k) {
+  Vec3 r{0, 0, 0};
+  for (int i = 0; i < k; ++i) r = Add(r, Scale(basis[i], Dot(d, basis[i])));
+  return r;
+}
+
+/** One untangling step at v: descent on Knupp's objective; true if v moved. */
+bool UntangleNode(Work& w, uint32_t v) {
+  Vec3 basis[3];
+  const int k = MoveBasis(w, v, basis);
+  const std::vector<uint32_t> nb = Neighbours(w, v);
+  const double l = NodeScale(w, v, nb);
+  if (k == 0 || !(l > 0)) return false;
+  const double beta = 0.05 * l * l * l;
+  const Vec3 x = NodePos(w, v);
+  auto f = [&](const Vec3& y) { return LocalUntangle(w, v, y, beta); };
+  const double f0 = f(x);
+  if (!(f0 > 0)) return false;
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  if (!FdDerivatives(f, x, basis, k, 1e-4 * l, f0, &g, nullptr)) return false;
+  const double gn = NormK(g, k);
+  if (!(gn > 0)) return false;
+  const Vec3 d = FromBasis(basis, k, g * (-0.5 * l / gn));
+  return LineSearch(w, v, d, 12, [&](const Trial& t) { return f(t.x) < f0; });
+}
+
+/** Smart Laplacian at v: towards the mean of its neighbours of the same dimension (all for
+ * interior nodes, boundary ones for surface nodes, same-curve and corner ones for curve
+ * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse. */
+bool LaplaceNode(Work& w, uint32_t v) {
+  Vec3 basis[3];
+  const int k = MoveBasis(w, v, basis);
+  if (k == 0) return false;
+  Vec3 sum{0, 0, 0};
+  int count = 0;
+  const std::vector<uint32_t> nb = Neighbours(w, v);
+  for (uint32_t u : nb) {
+    const uint8_t ku = w.kind[u];
+    bool use = true;
+    if (k == 2) use = ku != static_cast<uint8_t>(NodeKind::kFree);
+    if (k == 1)
+      use = ku == static_cast<uint8_t>(NodeKind::kCorner) ||
+            (ku == static_cast<uint8_t>(NodeKind::kCurve) && w.id[u] == w.id[v]);
+    if (!use) continue;
+    sum = Add(sum, NodePos(w, u));
+    ++count;
+  }
+  if (count < 2) return false;
+  const Vec3 x = NodePos(w, v);
+  const Vec3 d = Tangential(Sub(Scale(sum, 1.0 / count), x), basis, k);
+  // Converged: a move below 1/1000 of the local edge length is not worth a sweep.
+  if (!(Length(d) > 1e-3 * NodeScale(w, v, nb))) return false;
+  const double q0 = CachedMinSj(w, v), f0 = LocalKappa(w, v, x);
+  return LineSearch(w, v, d, 2, [&](const Trial& t) {
+    const LocalRate r = RateLocal(w, v, t.x, true);
+    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6);
+  });
+}
+
+/** Newton step on the kappa objective at v (FD gradient and Hessian, Eigen LDLT; the
+ * gradient when the Hessian is not positive definite), under the monotone rule. */
+bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
+  const Vec3 x = NodePos(w, v);
+  auto f = [&](const Vec3& y) { return LocalKappa(w, v, y); };
+  const double f0 = f(x);
+  if (!std::isfinite(f0)) return false;
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d hess = Eigen::Matrix3d::Identity();
+  if (!FdDerivatives(f, x, basis, k, 1e-3 * l, f0, &g, &hess)) return false;
+  const double gn = NormK(g, k);
+  if (!(gn > 0)) return false;
+  Eigen::LDLT<Eigen::Matrix3d> ldlt(hess);
+  Eigen::Vector3d s = -g * (0.1 * l / gn);
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive() && ldlt.vectorD().minCoeff() > 0) {
+    s = ldlt.solve(-g);
+    const double sn = NormK(s, k);
+    if (!(sn > 0) || !std::isfinite(sn)) return false;
+    if (sn > 0.5 * l) s *= 0.5 * l / sn;
+  }
+  const double q0 = CachedMinSj(w, v);
+  return LineSearch(w, v, FromBasis(basis, k, s), 4, [&](const Trial& t) {
+    const LocalRate r = RateLocal(w, v, t.x, true);
+    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0;
+  });
+}
+
+/** Ascent on the worst scaled Jacobian around v (FD gradient of the local minimum). */
+bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
+  const Vec3 x = NodePos(w, v);
+  auto f = [&](const Vec3& y) { return LocalMinSj(w, v, y); };
+  const double q0 = f(x);
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  if (!FdDerivatives(f, x, basis, k, 1e-4 * l, q0, &g, nullptr)) return false;
+  const double gn = NormK(g, k);
+  if (!(gn > 0)) return false;
+  const Vec3 d = FromBasis(basis, k, g * (0.2 * l / gn));
+  return LineSearch(w, v, d, 6, [&](const Trial& t) { return f(t.x) > q0 + 1e-9; });
+}
+
+/** Optimisation at v: raise the worst element around it, then lower the kappa objective. */
+bool OptimiseNode(Work& w, uint32_t v, double sj_target) {
+  Vec3 basis[3];
+  int k = MoveBasis(w, v, basis);
+  const double l = NodeScale(w, v, Neighbours(w, v));
+  if (k == 0 || !(l > 0)) return false;
+  bool moved = false;
+  if (CachedMinSj(w, v) < sj_target) moved = RaiseWorstNode(w, v, k, basis, l);
+  if (moved && k != 3) k = MoveBasis(w, v, basis);
+  if (k == 0) return moved;
+  return NewtonNode(w, v, k, basis, l) || moved;
+}
+
+/** True when some hex around v is below the targets. */
+bool NeedsWork(const Work& w, uint32_t v, const ImproveOptions& o) {
+  bool bad = false;
+  ForHexes(w, v, [&](uint32_t h) {
+    bad = bad || w.sj[h] < o.sj_target || w.cond[h] > o.condition_target;
+  });
+  return bad;
+}
+
+/** Marks the nodes of every hex incident to v. */
+void MarkRing(const Work& w, uint32_t v, std::vector<uint8_t>* mark) {
+  ForHexes(w, v, [&](uint32_t h) {
+    for (int i = 0; i < 8; ++i) (*mark)[w.m->hexes[8 * h + i]] = 1;
+  });
+}
+
+}  // namespace
+
+namespace {
+
+/** Checks the constraint table against the mesh and the features. */
+bool ValidConstraints(const HexMesh& m, const mesh::NodeConstraints& c,
+                      const features::Features& f, std::string* message) {
+  const std::size_t n = m.NodeCount();
+  if (c.kind.size() != n || c.id.size() != n) {
+    *message = "node constraints have " + std::to_string(c.kind.size()) + " kinds and " +
+               std::to_string(c.id.size()) + " ids for " + std::to_string(n) + " nodes";
+    return false;
+  }
+  for (uint32_t v : m.hexes)
+    if (v >= n) {
+      *message = "a hex refers to node " + std::to_string(v) + " of " + std::to_string(n);
+      return false;
+    }
+  for (std::size_t v = 0; v < n; ++v) {
+    const uint8_t k = c.kind[v];
+    const std::size_t limit = k == 0 ? 1 : k == 1 ? f.surfaces : k == 2 ? f.CurveCount()
+                              : k == 3 ? f.corners.size() : 0;
+    if (k > 3 || (k != 0 && c.id[v] >= limit)) {
+      *message = "node " + std::to_string(v) + ": constraint kind " + std::to_string(k) +
+                 " with id " + std::to_string(c.id[v]) + " out of range";
+      return false;
+    }
+  }
+  return true;
+}
+
+/** Puts every constrained node exactly onto its target (CV, curve, patch); releases curve
+ * nodes on acute CL edges to the surface. */
+void SnapConstrained(Work& w, const Surface& s, const features::Features& f, double release_sin) {
+  std::vector<uint8_t> curve_released(f.CurveCount(), 0);
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    const Vec3 x = NodePos(w, v);
+    Vec3 y = x, n;
+    const uint8_t k = w.kind[v];
+    if (k == static_cast<uint8_t>(NodeKind::kCorner)) {
+      y = geometry::Point(s, f.corners[w.id[v]]);
+    } else if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+      const CurvePos cp = w.proj->Locate(w.id[v], x);
+      if (w.proj->SegmentAcute(w.id[v], cp.seg, release_sin)) {
+        w.kind[v] = kAnySurface;
+        ++w.stats->released_nodes;
+        if (!curve_released[w.id[v]]++) ++w.stats->released_curves;
+        if (!w.proj->OnSurface(x, &y, &n)) y = x;
+      } else {
+        w.cpos[v] = cp;
+        y = w.proj->Point(w.id[v], cp);
+      }
+    } else if (k == static_cast<uint8_t>(NodeKind::kSurface)) {
+      if (!w.proj->OnPatch(w.id[v], x, &y, &n)) y = x;
+    }
+    if (y != x) ++w.stats->projected_nodes;
+    for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
+  }
+}
+
+/** Scaled Jacobian and condition of every hex. */
+void RateAll(Work& w) {
+  const std::size_t nh = w.m->HexCount();
+  w.sj.resize(nh);
+  w.cond.resize(nh);
+  for (uint32_t h = 0; h < nh; ++h) {
+    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
+    w.sj[h] = r.sj;
+    w.cond[h] = static_cast<float>(r.cond);
+  }
+}
+
+/** Untangling sweeps over the nodes of inverted hexes and their neighbours. */
+bool Untangle(Work& w, const ImproveOptions& o, const FractionFn& progress) {
+  const std::size_t n = w.kind.size();
+  std::vector<uint8_t> mark(n);
+  for (int sweep = 0; sweep < o.untangle_sweeps; ++sweep) {
+    std::fill(mark.begin(), mark.end(), 0);
+    bool any = false;
+    for (uint32_t h = 0; h < w.sj.size(); ++h) {
+      if (w.sj[h] > 0) continue;
+      any = true;
+      for (int i = 0; i < 8; ++i) MarkRing(w, w.m->hexes[8 * h + i], &mark);
+    }
+    if (!any) return true;
+    ++w.stats->sweeps;
+    std::size_t moves = 0;
+    for (uint32_t v = 0; v < n; ++v)
+      if (mark[v] && UntangleNode(w, v)) ++moves;
+    w.stats->untangle_moves += moves;
+    if (progress && !progress(0.3 * (sweep + 1) / o.untangle_sweeps)) return false;
+    if (moves == 0) break;
+  }
+  return true;
+}
+
+/** Active-set sweeps of `step` (Laplacian or optimisation): the first sweep visits every
+ * node that needs work; later sweeps the neighbours of the nodes that moved. */
+template <class Step>
+bool ActiveSweeps(Work& w, const ImproveOptions& o, int sweeps, Step&& step,
+                  std::size_t* counter, const FractionFn& progress, double from, double to) {
+  const std::size_t n = w.kind.size();
+  std::vector<uint8_t> active(n, 1), next(n);
+  for (int sweep = 0; sweep < sweeps; ++sweep) {
+    std::fill(next.begin(), next.end(), 0);
+    std::size_t moves = 0;
+    for (uint32_t v = 0; v < n; ++v) {
+      if (!active[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner)) continue;
+      if (!NeedsWork(w, v, o) || !step(v)) continue;
+      ++moves;
+      MarkRing(w, v, &next);
+    }
+    ++w.stats->sweeps;
+    *counter += moves;
+    if (progress && !progress(from + (to - from) * (sweep + 1) / sweeps)) return false;
+    if (moves == 0) break;
+    active.swap(next);
+  }
+  return true;
+}
+
+/** The improved mesh and constraints (released nodes as kSurface on their patch). */
+void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, ImproveResult* r) {
+  r->mesh = m;
+  r->mesh.positions = w.pos;
+  r->mesh.quality.assign(w.sj.begin(), w.sj.end());
+  r->constraints = c;
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    if (w.kind[v] != kAnySurface) continue;
+    r->constraints.kind[v] = static_cast<uint8_t>(NodeKind::kSurface);
+    r->constraints.id[v] = w.proj->PatchAt(NodePos(w, v));
+  }
+  r->stats.inverted_after = 0;
+  r->stats.min_sj_after = w.sj.empty() ? 0 : kInf;
+  for (double q : w.sj) {
+    if (q <= 0) ++r->stats.inverted_after;
+    r->stats.min_sj_after = std::min(r->stats.min_sj_after, q);
+  }
+}
+
+/** Warnings for released features and failed untangling. */
+void AddWarnings(ImproveResult* r) {
+  const ImproveStats& st = r->stats;
+  if (st.released_nodes > 0)
+    r->warnings.push_back({"feature_released",
+                           std::to_string(st.released_nodes) + " nodes on " +
+                               std::to_string(st.released_curves) +
+                               " feature curves sit on CL edges too acute for a hex "
+                               "(sin(theta) < 0.3); they slide on the surface instead"});
+  if (st.inverted_after > 0)
+    r->warnings.push_back({"untangle_failed", std::to_string(st.inverted_after) +
+                                                  " elements are still inverted after untangling"});
+}
+
+/** The three phases on a prepared Work; false when cancelled. */
+bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
+  if (!Untangle(w, o, progress)) return false;
+  ImproveStats& st = *w.stats;
+  if (!ActiveSweeps(w, o, o.laplacian_sweeps, [&](uint32_t v) { return LaplaceNode(w, v); },
+                    &st.laplacian_moves, progress, 0.3, 0.45))
+    return false;
+  if (!ActiveSweeps(w, o, o.iterations, [&](uint32_t v) { return OptimiseNode(w, v, o.sj_target); },
+                    &st.optimisation_moves, progress, 0.45, 0.9))
+    return false;
+  // The optimisation may have pushed a node into a fold it cannot see (it never accepts a
+  // worse local minimum, so this only repeats the first untangling on what is left).
+  return Untangle(w, o, nullptr);
+}
+
+}  // namespace
+
+ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
+                             const Surface& s, const features::Features& f,
+                             const geometry::Bvh& bvh, const ImproveOptions& o,
+                             const FractionFn& progress) {
+  ImproveResult r;
+  if (!ValidConstraints(m, c, f, &r.message)) {
+    r.status = Status::kInvalidOption;
+    return r;
+  }
+  try {
+    Projector proj(s, f, bvh);
+    Work w;
+    w.m = &m;
+    w.pos = m.positions;
+    w.kind = c.kind;
+    w.id = c.id;
+    w.cpos.assign(m.NodeCount(), CurvePos{});
+    w.moved.assign(m.NodeCount(), 0);
+    w.proj = &proj;
+    w.stats = &r.stats;
+    BuildIncidence(w);
+    RateAll(w);
+    for (double q : w.sj) if (q <= 0) ++r.stats.inverted_before;
+    r.stats.min_sj_before = w.sj.empty() ? 0 : *std::min_element(w.sj.begin(), w.sj.end());
+    SnapConstrained(w, s, f, o.release_sin);
+    RateAll(w);
+    if (!RunPhases(w, o, progress)) {
+      r.status = Status::kCancelled;
+      r.message = "cancelled";
+      return r;
+    }
+    Output(w, m, c, &r);
+    AddWarnings(&r);
+  } catch (const std::bad_alloc&) {
+    r = {};
+    r.status = Status::kInternal;
+    r.message = "out of memory in the quality stage";
+  }
+  return r;
+}
+
+}  // namespace hex::smooth

@@ -1,0 +1,74 @@
+// The quality stage (Zhang & Huang section 2.5): improves a boundary-matched hex mesh by
+// moving nodes under their constraints (mesh::NodeConstraints), in three phases:
+//  1. untangling: Knupp's objective sum_k max(0, beta - alpha_k) over the corner (and
+//     centre) Jacobian determinants around each node of an inverted element;
+//  2. smart Laplacian: a node moves to its neighbours' average (tangential part for
+//     boundary nodes) only if no element it touches ends below the neighbourhood's current
+//     worst scaled Jacobian and the condition objective does not rise;
+//  3. optimisation: per node, a damped Newton step (Eigen, finite-difference gradient and
+//     Hessian in the node's 3, 2 or 1 free directions) on sum of kappa^2 over the corner
+//     matrices it moves, and an ascent step on the worst scaled Jacobian around it; the
+//     same monotone acceptance rule.
+// Surface nodes are re-projected onto their SF patch (patch-restricted closest point),
+// curve nodes move along their polyline by arc length, corners stay fixed. A CL edge with
+// sin(theta) < release_sin (theta: the solid's interior angle there, acute) releases the
+// curve nodes on it to the surface (warning feature_released). Deterministic: fixed node
+// order, no randomness, no threads, only IEEE + - * / sqrt in decisions (native == WASM).
+// Objectives, rules and sources: ../shared/reference/matching-and-quality.md sections 3-4.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "core/features/features.h"
+#include "core/geometry/bvh.h"
+#include "core/mesh/node_constraints.h"
+#include "core/types.h"
+
+namespace hex::smooth {
+
+struct ImproveOptions {
+  int iterations = 20;          ///< --smooth-iterations: optimisation sweeps (0: none)
+  int laplacian_sweeps = 5;     ///< smart Laplacian sweeps before the optimisation
+  int untangle_sweeps = 100;    ///< at most this many untangling sweeps
+  double release_sin = 0.3;     ///< release CL nodes where sin(theta) is below this
+  /// Nodes are worked on only if an element around them has scaled Jacobian below this
+  /// or condition above condition_target (the rest of the mesh is already good).
+  double sj_target = 0.8;
+  double condition_target = 1.8;
+};
+
+struct ImproveStats {
+  std::size_t inverted_before = 0;  ///< elements with scaled Jacobian <= 0 at the start
+  std::size_t inverted_after = 0;   ///< ... at the end (0 unless untangling failed)
+  std::size_t moves = 0;            ///< accepted node moves, all phases
+  std::size_t untangle_moves = 0, laplacian_moves = 0, optimisation_moves = 0;
+  std::size_t nodes_moved = 0;      ///< distinct nodes that moved
+  int sweeps = 0;                   ///< sweeps run, all phases
+  std::size_t released_curves = 0;  ///< curves with at least one released node
+  std::size_t released_nodes = 0;   ///< curve nodes released to the surface
+  std::size_t projected_nodes = 0;  ///< constrained nodes snapped onto their target at start
+  std::size_t topology_ops = 0;     ///< topological repairs applied (see README: none yet)
+  double min_sj_before = 0, min_sj_after = 0;
+};
+
+struct ImproveResult {
+  Status status = Status::kOk;
+  std::string message;
+  HexMesh mesh;                        ///< the input's topology, improved positions
+  mesh::NodeConstraints constraints;   ///< as given, with released nodes now kSurface
+  ImproveStats stats;
+  std::vector<Warning> warnings;
+};
+
+/// Improves `m` under constraints `c` (#N entries, ids into `f`, which were identified on
+/// `s`; `bvh` indexes `s`). Returns kInvalidOption for a constraint table of the wrong size
+/// or an id out of range, kCancelled when progress returns false; never throws. Elements
+/// still inverted after untangling give the warning `untangle_failed`.
+ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
+                             const Surface& s, const features::Features& f,
+                             const geometry::Bvh& bvh, const ImproveOptions& o,
+                             const FractionFn& progress);
+
+}  // namespace hex::smooth

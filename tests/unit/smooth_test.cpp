@@ -1,0 +1,363 @@
+// Tests of the quality stage (core/smooth): untangling, monotone smoothing, constraints
+// (patch, curve, corner), determinism, curve release at acute CL, bad input; and the
+// Projector's curve walks. The meshes are built here: a structured block of the unit box
+// whose boundary nodes are constrained to the box's SF / CL / CV, then perturbed.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "core/features/features.h"
+#include "core/geometry/bvh.h"
+#include "core/geometry/vec3.h"
+#include "core/quality/hex_quality.h"
+#include "core/smooth/projection.h"
+#include "core/smooth/smooth.h"
+#include "tests/unit/common/shapes.h"
+#include "tests/unit/common/surface_builder.h"
+
+namespace hex::smooth {
+namespace {
+
+using geometry::Vec3;
+using mesh::NodeKind;
+
+/** A box surface with its features and BVH. */
+struct Model {
+  Surface surface;
+  features::Features features;
+  std::unique_ptr<geometry::Bvh> bvh;
+};
+
+Model MakeModel(Surface s) {
+  Model m;
+  m.surface = std::move(s);
+  m.features = features::IdentifyFeatures(m.surface, {});
+  m.bvh = std::make_unique<geometry::Bvh>(m.surface);
+  return m;
+}
+
+Model BoxModel() {
+  Surface s = testing::Box({0, 0, 0}, {1, 1, 1});
+  testing::FinishSurface(&s);
+  return MakeModel(std::move(s));
+}
+
+/** Distance from p to curve c's polyline. */
+double CurveDistance(const Model& md, uint32_t c, const Vec3& p) {
+  double best = INFINITY;
+  const auto& f = md.features;
+  for (uint32_t k = f.curve_offsets[c]; k + 1 < f.curve_offsets[c + 1]; ++k) {
+    const Vec3 a = geometry::Point(md.surface, f.curve_vertices[k]);
+    const Vec3 b = geometry::Point(md.surface, f.curve_vertices[k + 1]);
+    const Vec3 d = geometry::Sub(b, a);
+    double t = geometry::Dot(geometry::Sub(p, a), d) / geometry::Dot(d, d);
+    t = std::fmax(0.0, std::fmin(1.0, t));
+    const Vec3 q = {a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]};
+    best = std::fmin(best, geometry::Length(geometry::Sub(p, q)));
+  }
+  return best;
+}
+
+/** n^3 structured hexes of the unit box and its constraints (faces, edges, corners of the
+ * box found through the model's features). */
+struct Block {
+  HexMesh mesh;
+  mesh::NodeConstraints constraints;
+};
+
+Block BoxBlock(const Model& md, int n) {
+  Block b;
+  auto node = [n](int i, int j, int k) { return uint32_t((k * (n + 1) + j) * (n + 1) + i); };
+  for (int k = 0; k <= n; ++k)
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i) {
+        const Vec3 p = {double(i) / n, double(j) / n, double(k) / n};
+        b.mesh.positions.insert(b.mesh.positions.end(), p.begin(), p.end());
+        const int on = (i == 0 || i == n) + (j == 0 || j == n) + (k == 0 || k == n);
+        uint32_t id = 0;
+        if (on == 1) {
+          id = md.features.surface_id[md.bvh->Closest(p).triangle];
+        } else if (on == 2) {
+          for (uint32_t c = 0; c < md.features.CurveCount(); ++c)
+            if (CurveDistance(md, c, p) < 1e-12) id = c;
+        } else if (on == 3) {
+          for (uint32_t c = 0; c < md.features.corners.size(); ++c)
+            if (geometry::Point(md.surface, md.features.corners[c]) == p) id = c;
+        }
+        b.constraints.kind.push_back(static_cast<uint8_t>(on));
+        b.constraints.id.push_back(id);
+      }
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        b.mesh.hexes.insert(b.mesh.hexes.end(),
+                            {node(i, j, k), node(i + 1, j, k), node(i + 1, j + 1, k),
+                             node(i, j + 1, k), node(i, j, k + 1), node(i + 1, j, k + 1),
+                             node(i + 1, j + 1, k + 1), node(i, j + 1, k + 1)});
+        b.mesh.level.push_back(0);
+        b.mesh.origin.push_back(1);
+      }
+  return b;
+}
+
+/** Deterministic pseudo-random numbers in [-1, 1] (the test must not depend on <random>'s
+ * distributions, which differ between standard libraries). */
+struct Lcg {
+  uint64_t s = 12345;
+  double Next() {
+    s = s * 6364136223846793005ull + 1442695040888963407ull;
+    return double(s >> 11) / double(1ull << 53) * 2 - 1;
+  }
+};
+
+/** Moves free nodes by up to `amp` cells in every direction and boundary nodes by up to
+ * `amp` cells within their face or edge (corners stay), plus an off-surface error of 1e-3. */
+void Perturb(Block* b, int n, double amp) {
+  Lcg rng;
+  const double h = 1.0 / n;
+  for (std::size_t v = 0; v < b->mesh.NodeCount(); ++v) {
+    for (int a = 0; a < 3; ++a) {
+      double& x = b->mesh.positions[3 * v + a];
+      const double r = rng.Next();
+      const bool on_bound = x == 0 || x == 1;
+      if (on_bound) x += (x == 0 ? 1 : -1) * 1e-3 * std::fabs(r);
+      else x += amp * h * r;
+    }
+  }
+}
+
+std::size_t Inverted(const HexMesh& m) {
+  return quality::Summarize(m, nullptr).inverted;
+}
+
+ImproveResult Improve(const Block& b, const Model& md, ImproveOptions o = {}) {
+  return ImproveQuality(b.mesh, b.constraints, md.surface, md.features, *md.bvh, o, nullptr);
+}
+
+/** Asserts every constrained node of r sits on its patch, curve or corner. */
+void ExpectConstraintsHonoured(const ImproveResult& r, const Model& md) {
+  const double tol = 1e-9 * std::sqrt(3.0);
+  for (std::size_t v = 0; v < r.mesh.NodeCount(); ++v) {
+    const Vec3 p = {r.mesh.positions[3 * v], r.mesh.positions[3 * v + 1],
+                    r.mesh.positions[3 * v + 2]};
+    const uint8_t k = r.constraints.kind[v];
+    const uint32_t id = r.constraints.id[v];
+    if (k == uint8_t(NodeKind::kSurface)) {
+      // Box patches are axis-aligned unit squares: find the patch's plane from a triangle.
+      uint32_t t = 0;
+      while (md.features.surface_id[t] != id) ++t;
+      const Vec3 a = geometry::Point(md.surface, md.surface.triangles[3 * t]);
+      const Vec3 b = geometry::Point(md.surface, md.surface.triangles[3 * t + 1]);
+      const Vec3 c = geometry::Point(md.surface, md.surface.triangles[3 * t + 2]);
+      int axis = 0;
+      while (!(a[axis] == b[axis] && b[axis] == c[axis])) ++axis;
+      EXPECT_LE(std::fabs(p[axis] - a[axis]), tol) << "node " << v << " off patch " << id;
+      for (int e = 0; e < 3; ++e) {
+        EXPECT_GE(p[e], -tol) << "node " << v;
+        EXPECT_LE(p[e], 1 + tol) << "node " << v;
+      }
+    } else if (k == uint8_t(NodeKind::kCurve)) {
+      EXPECT_LE(CurveDistance(md, id, p), tol) << "node " << v;
+    } else if (k == uint8_t(NodeKind::kCorner)) {
+      EXPECT_EQ(p, geometry::Point(md.surface, md.features.corners[id])) << "node " << v;
+    }
+  }
+}
+
+TEST(Smooth, BoxModelHasTheExpectedFeatures) {
+  const Model md = BoxModel();
+  EXPECT_EQ(md.features.surfaces, 6u);
+  EXPECT_EQ(md.features.CurveCount(), 12u);
+  EXPECT_EQ(md.features.corners.size(), 8u);
+}
+
+TEST(Smooth, UntanglesAPerturbedBlock) {
+  const Model md = BoxModel();
+  const int n = 6;
+  Block b = BoxBlock(md, n);
+  Perturb(&b, n, 0.45);
+  // Fold one interior node through its +x neighbour and one face node across its edge.
+  const uint32_t fold = (3 * (n + 1) + 3) * (n + 1) + 3;
+  b.mesh.positions[3 * fold] += 1.5 / n;
+  ASSERT_GT(Inverted(b.mesh), 0u);
+  const double before = quality::Summarize(b.mesh, nullptr).min_scaled_jacobian;
+  const ImproveResult r = Improve(b, md);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_GT(r.stats.inverted_before, 0u);
+  EXPECT_EQ(r.stats.inverted_after, 0u);
+  EXPECT_EQ(Inverted(r.mesh), 0u);
+  const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
+  EXPECT_GT(q.min_scaled_jacobian, 0.3);
+  EXPECT_GT(q.min_scaled_jacobian, before);
+  EXPECT_GT(r.stats.untangle_moves, 0u);
+  ExpectConstraintsHonoured(r, md);
+}
+
+TEST(Smooth, QualityNeverDropsAndRises) {
+  const Model md = BoxModel();
+  const int n = 5;
+  Block b = BoxBlock(md, n);
+  Perturb(&b, n, 0.25);
+  const quality::QualitySummary q0 = quality::Summarize(b.mesh, nullptr);
+  ASSERT_EQ(q0.inverted, 0u);
+  const ImproveResult r = Improve(b, md);
+  ASSERT_EQ(r.status, Status::kOk);
+  const quality::QualitySummary q1 = quality::Summarize(r.mesh, nullptr);
+  EXPECT_GT(q1.min_scaled_jacobian, q0.min_scaled_jacobian + 0.1);
+  EXPECT_GT(q1.mean_scaled_jacobian, q0.mean_scaled_jacobian);
+  EXPECT_GT(q1.condition_in_1_2_fraction, q0.condition_in_1_2_fraction);
+  EXPECT_GT(r.stats.laplacian_moves + r.stats.optimisation_moves, 0u);
+  ExpectConstraintsHonoured(r, md);
+}
+
+TEST(Smooth, ZeroIterationsStillUntanglesButDoesNotOptimise) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 4);
+  Perturb(&b, 4, 0.25);
+  ImproveOptions o;
+  o.iterations = 0;
+  o.laplacian_sweeps = 0;
+  const ImproveResult r = Improve(b, md, o);
+  EXPECT_EQ(r.stats.optimisation_moves + r.stats.laplacian_moves, 0u);
+  o.iterations = 5;
+  EXPECT_GT(Improve(b, md, o).stats.optimisation_moves, 0u);
+}
+
+TEST(Smooth, PerfectBlockIsLeftAlone) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 4);
+  const ImproveResult r = Improve(b, md);
+  EXPECT_EQ(r.stats.moves, 0u);
+  EXPECT_EQ(r.mesh.positions, b.mesh.positions);
+}
+
+TEST(Smooth, SameInputSameBits) {
+  const Model md = BoxModel();
+  const int n = 6;
+  Block b = BoxBlock(md, n);
+  Perturb(&b, n, 0.45);
+  const ImproveResult r1 = Improve(b, md), r2 = Improve(b, md);
+  ASSERT_EQ(r1.mesh.positions.size(), r2.mesh.positions.size());
+  EXPECT_EQ(0, std::memcmp(r1.mesh.positions.data(), r2.mesh.positions.data(),
+                           r1.mesh.positions.size() * sizeof(double)));
+  EXPECT_EQ(r1.stats.moves, r2.stats.moves);
+}
+
+TEST(Smooth, RejectsBadConstraints) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 2);
+  Block short_table = b;
+  short_table.constraints.kind.pop_back();
+  ImproveResult r = Improve(short_table, md);
+  EXPECT_EQ(r.status, Status::kInvalidOption);
+  EXPECT_NE(r.message.find("constraints"), std::string::npos) << r.message;
+  Block bad_id = b;
+  bad_id.constraints.kind[0] = uint8_t(NodeKind::kCurve);
+  bad_id.constraints.id[0] = 99;
+  r = Improve(bad_id, md);
+  EXPECT_EQ(r.status, Status::kInvalidOption);
+  EXPECT_NE(r.message.find("node 0"), std::string::npos) << r.message;
+  Block bad_kind = b;
+  bad_kind.constraints.kind[1] = 7;
+  EXPECT_EQ(Improve(bad_kind, md).status, Status::kInvalidOption);
+}
+
+TEST(Smooth, CancelStops) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 4);
+  Perturb(&b, 4, 0.3);
+  const ImproveResult r = ImproveQuality(b.mesh, b.constraints, md.surface, md.features,
+                                         *md.bvh, {}, [](double) { return false; });
+  EXPECT_EQ(r.status, Status::kCancelled);
+}
+
+/** A prism whose cross-section is a triangle with a `deg` apex angle at the origin,
+ * extruded along z over [0, 1]. */
+Model Wedge(double deg) {
+  const double a = deg * 3.14159265358979323846 / 180;
+  const Vec3 p0 = {0, 0, 0}, p1 = {1, 0, 0}, p2 = {std::cos(a), std::sin(a), 0};
+  auto up = [](Vec3 p) { return Vec3{p[0], p[1], 1}; };
+  testing::SurfaceBuilder sb;
+  const Vec3 c = {(1 + std::cos(a)) / 3, std::sin(a) / 3, 0.5};
+  auto out = [&](Vec3 q) { return geometry::Sub(q, c); };
+  sb.Add(p0, p2, p1, {0, 0, -1});
+  sb.Add(up(p0), up(p1), up(p2), {0, 0, 1});
+  const Vec3 side[3][2] = {{p0, p1}, {p1, p2}, {p2, p0}};
+  for (const auto& e : side) {
+    const Vec3 mid = {(e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2, 0.5};
+    sb.AddQuad(e[0], e[1], up(e[1]), up(e[0]), out(mid));
+  }
+  return MakeModel(sb.Build());
+}
+
+/** The curve along the wedge's apex edge (x = y = 0). */
+uint32_t ApexCurve(const Model& md) {
+  for (uint32_t c = 0; c < md.features.CurveCount(); ++c)
+    if (CurveDistance(md, c, {0, 0, 0.5}) < 1e-12) return c;
+  return UINT32_MAX;
+}
+
+TEST(Projector, AcuteApexIsDetectedAndRightAngleIsNot) {
+  const Model sharp = Wedge(10);
+  Projector ps(sharp.surface, sharp.features, *sharp.bvh);
+  const uint32_t c = ApexCurve(sharp);
+  ASSERT_NE(c, UINT32_MAX);
+  EXPECT_TRUE(ps.SegmentAcute(c, ps.Locate(c, {0, 0, 0.5}).seg, 0.3));  // sin 10deg = 0.17
+  const Model right = Wedge(90);
+  Projector pr(right.surface, right.features, *right.bvh);
+  const uint32_t cr = ApexCurve(right);
+  ASSERT_NE(cr, UINT32_MAX);
+  EXPECT_FALSE(pr.SegmentAcute(cr, 0, 0.3));
+}
+
+TEST(Projector, WalkFollowsTheBoxEdgesAndStopsAtTheEnds) {
+  const Model md = BoxModel();
+  Projector p(md.surface, md.features, *md.bvh);
+  const CurvePos cp = p.Locate(0, {0.5, 0.5, 0.5});
+  const Vec3 x = p.Point(0, cp);
+  EXPECT_NEAR(CurveDistance(md, 0, x), 0, 1e-15);
+  const Vec3 t = p.Tangent(0, cp);
+  const Vec3 y = p.Point(0, p.Walk(0, cp, 0.25));
+  EXPECT_NEAR(geometry::Dot(geometry::Sub(y, x), t), 0.25, 1e-12);
+  // Past the end of an open curve: clamped to its last vertex (a corner).
+  const CurvePos end = p.Walk(0, cp, 10);
+  EXPECT_EQ(end.u, 1.0);
+  const CurvePos start = p.Walk(0, cp, -10);
+  EXPECT_EQ(start.u, 0.0);
+}
+
+TEST(Smooth, AcuteCurveNodesAreReleasedWithAWarning) {
+  const Model md = Wedge(10);
+  const uint32_t c = ApexCurve(md);
+  ASSERT_NE(c, UINT32_MAX);
+  // One hex spanning the wedge's apex region; node 0 on the apex curve, the rest free.
+  Block b;
+  const double s = 0.05;
+  const Vec3 p[8] = {{0, 0, 0.4}, {s, 0, 0.4}, {s, 0.005, 0.4}, {0.0, 0.003, 0.4},
+                     {0, 0, 0.4 + s}, {s, 0, 0.4 + s}, {s, 0.005, 0.4 + s}, {0.0, 0.003, 0.4 + s}};
+  for (const Vec3& q : p) b.mesh.positions.insert(b.mesh.positions.end(), q.begin(), q.end());
+  b.mesh.hexes = {0, 1, 2, 3, 4, 5, 6, 7};
+  b.constraints.kind.assign(8, 0);
+  b.constraints.id.assign(8, 0);
+  b.constraints.kind[0] = uint8_t(NodeKind::kCurve);
+  b.constraints.id[0] = c;
+  const ImproveResult r = Improve(b, md);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_EQ(r.stats.released_nodes, 1u);
+  EXPECT_EQ(r.stats.released_curves, 1u);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_EQ(r.warnings[0].code, "feature_released");
+  EXPECT_EQ(r.constraints.kind[0], uint8_t(NodeKind::kSurface));
+  // The same hex on a right-angled wedge keeps its curve constraint.
+  const Model right = Wedge(90);
+  b.constraints.id[0] = ApexCurve(right);
+  const ImproveResult r2 = Improve(b, right);
+  EXPECT_EQ(r2.stats.released_nodes, 0u);
+  EXPECT_EQ(r2.constraints.kind[0], uint8_t(NodeKind::kCurve));
+}
+
+}  // namespace
+}  // namespace hex::smooth
