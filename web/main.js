@@ -168,6 +168,7 @@ async function showResult(result, notes = []) {
   renderStats(result.report);
   charts.update(result.report, result.timings || (result.report && result.report.stages || []).map((s) => ({ stage: s.name, seconds: s.seconds })));
   renderExport();
+  renderWorst(result);
   hooks.last = summary(result);
   renderViewToggles();
   lap('panel');
@@ -212,6 +213,7 @@ function clearResult() {
   hooks.last = null;
   for (const id of ['node-count', 'hex-count', 'min-sj', 'mean-sj', 'inverted', 'cond12']) $(id).textContent = '—';
   $('level-stats').replaceChildren();
+  $('worst-list').replaceChildren();
   $('feature-stats').replaceChildren();
   $('input-stats').replaceChildren();
   renderWarnings([]);
@@ -271,6 +273,38 @@ function renderLevelStats() {
   const rows = [[`${stage} cells`, fmtInt(info.cellCount)]];
   info.levelCounts.forEach((n, l) => { if (n) rows.push([`level ${l}`, fmtInt(n), `rgb(${paletteRgb(LEVEL_RGB, l).join(',')})`]); });
   kv($('level-stats'), rows);
+}
+
+/**
+ * Lists the report's worst elements of the output stage; clicking one frames it. The boxes
+ * are taken now, before the mesh arrays are transferred to the viewer's worker.
+ */
+function renderWorst(result) {
+  const rep = result.report || {};
+  const stage = rep.output_stage;
+  const m = stage && result.meshes && result.meshes[stage];
+  const list = Array.isArray(rep.worst_elements) ? rep.worst_elements : [];
+  $('worst-stage').textContent = stage && list.length ? `(${stage})` : '';
+  $('worst-list').replaceChildren(...(m ? list : []).map((e) => {
+    const box = cellBox(m, e.id);
+    const sj = fmtNum(e.scaled_jacobian, 3), cond = Number.isFinite(e.condition) ? fmtNum(e.condition, 2) : '∞';
+    const li = h('li', { title: 'frame this element', dataset: { cell: String(e.id) } },
+      `#${e.id} SJ ${sj} · cond ${cond} · ${e.where}`);
+    li.addEventListener('click', () => { if (box) viewer.ctx.fit(box); hooks.framed = e.id; });
+    return li;
+  }));
+}
+
+/** [[lo], [hi]] of hex `id` of a mesh, grown to three times its size for context. */
+function cellBox(m, id) {
+  if (!m.hexes || 8 * id + 8 > m.hexes.length) return null;
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  for (let i = 0; i < 8; i++) {
+    const v = m.hexes[8 * id + i];
+    for (let k = 0; k < 3; k++) { lo[k] = Math.min(lo[k], m.positions[3 * v + k]); hi[k] = Math.max(hi[k], m.positions[3 * v + k]); }
+  }
+  const c = lo.map((x, k) => (x + hi[k]) / 2), r = lo.map((x, k) => 1.5 * (hi[k] - x));
+  return [c.map((x, k) => x - r[k]), c.map((x, k) => x + r[k])];
 }
 
 function renderWarnings(list) {

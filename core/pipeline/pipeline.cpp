@@ -16,6 +16,7 @@
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/state.h"
 #include "core/quality/hex_quality.h"
+#include "core/smooth/smooth.h"
 #include "core/util/json.h"
 
 namespace hex::pipeline {
@@ -88,7 +89,11 @@ bool ParseStage(const std::string& name, Stage* out) {
   return false;
 }
 
-bool StageAvailable(Stage s) { return s <= Stage::kCore; }
+bool StageAvailable(Stage s) {
+  // The quality stage improves the matched mesh: it is there exactly when matching is.
+  if (s == Stage::kFinal) return StageAvailable(Stage::kMatched);
+  return s <= Stage::kCore;
+}
 
 Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
 Pipeline::~Pipeline() = default;
@@ -248,6 +253,25 @@ Status RunCore(State& s, const ProgressFn& progress) {
   return Status::kOk;
 }
 
+/** The quality stage (core/smooth) on the matched mesh and its node constraints. */
+Status RunFinal(State& s, const ProgressFn& progress) {
+  smooth::ImproveOptions o;
+  o.iterations = s.options.smooth_iterations;
+  smooth::ImproveResult r = smooth::ImproveQuality(
+      s.meshes[static_cast<int>(Stage::kMatched)], s.matched_constraints, s.surface,
+      s.features, *s.bvh, o, StageSpan(progress, Stage::kFinal, 0, 1));
+  if (r.status != Status::kOk) {
+    s.message = "quality stage: " + r.message;
+    // A bad constraint table is a bug of the matching stage, not a user error.
+    return r.status == Status::kInvalidOption ? Status::kInternal : r.status;
+  }
+  s.meshes[static_cast<int>(Stage::kFinal)] = std::move(r.mesh);
+  s.final_constraints = std::move(r.constraints);
+  s.final_stats = r.stats;
+  s.warnings[static_cast<int>(Stage::kFinal)] = std::move(r.warnings);
+  return Status::kOk;
+}
+
 /** Runs one stage, turning exceptions (allocation failure, bugs) into a Status. */
 Status RunOne(State& s, Stage st, const ProgressFn& progress) {
   try {
@@ -256,6 +280,7 @@ Status RunOne(State& s, Stage st, const ProgressFn& progress) {
       case Stage::kFeatures: return RunFeatures(s, progress);
       case Stage::kGrid: return RunGrid(s, progress);
       case Stage::kCore: return RunCore(s, progress);
+      case Stage::kFinal: return RunFinal(s, progress);
       default: break;
     }
     s.message = std::string("stage '") + StageName(st) + "' is not implemented in this build";

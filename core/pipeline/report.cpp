@@ -2,6 +2,7 @@
 #include <string>
 
 #include "core/pipeline/state.h"
+#include "core/smooth/worst_elements.h"
 #include "core/util/json.h"
 
 namespace hex::pipeline {
@@ -40,8 +41,8 @@ void WriteInput(JsonWriter& w, const Pipeline::State& s) {
   w.EndObject();
 }
 
-void WriteQuality(JsonWriter& w, const quality::QualitySummary& q) {
-  w.Key("quality").BeginObject();
+void WriteQualityObject(JsonWriter& w, const quality::QualitySummary& q) {
+  w.BeginObject();
   w.Key("min_scaled_jacobian").Number(q.min_scaled_jacobian);
   w.Key("mean_scaled_jacobian").Number(q.mean_scaled_jacobian);
   w.Key("inverted").Int(q.inverted);
@@ -50,6 +51,62 @@ void WriteQuality(JsonWriter& w, const quality::QualitySummary& q) {
   w.Key("sj_histogram").BeginArray();
   for (std::size_t c : q.sj_histogram) w.Int(static_cast<long long>(c));
   w.EndArray();
+  w.EndObject();
+}
+
+void WriteQuality(JsonWriter& w, const quality::QualitySummary& q) {
+  w.Key("quality");
+  WriteQualityObject(w, q);
+}
+
+/** stage_quality: the quality summary of every stage with a hex mesh, so matched and final
+ * can be compared. */
+void WriteStageQuality(JsonWriter& w, const Pipeline::State& s) {
+  w.Key("stage_quality").BeginObject();
+  for (int i = 0; i < kStageCount; ++i) {
+    if (!s.done[i] || s.meshes[i].HexCount() == 0) continue;
+    w.Key(StageName(static_cast<Stage>(i)));
+    WriteQualityObject(w, s.quality[i]);
+  }
+  w.EndObject();
+}
+
+/** worst_elements: the 10 lowest scaled Jacobians of the output mesh, where they are. */
+void WriteWorstElements(JsonWriter& w, const Pipeline::State& s, int stage) {
+  const mesh::NodeConstraints* c = nullptr;
+  if (stage == static_cast<int>(Stage::kFinal)) c = &s.final_constraints;
+  if (stage == static_cast<int>(Stage::kMatched)) c = &s.matched_constraints;
+  w.Key("worst_elements").BeginArray();
+  for (const smooth::WorstElement& e : smooth::WorstElements(s.meshes[stage], c, 10)) {
+    w.BeginObject();
+    w.Key("id").Int(e.id);
+    w.Key("scaled_jacobian").Number(e.scaled_jacobian);
+    w.Key("condition").Number(e.condition);
+    w.Key("where").String(e.where);
+    w.EndObject();
+  }
+  w.EndArray();
+}
+
+/** final: what the quality stage did. */
+void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
+  if (!s.done[static_cast<int>(Stage::kFinal)]) return;
+  const smooth::ImproveStats& f = s.final_stats;
+  w.Key("final").BeginObject();
+  w.Key("inverted_before").Int(f.inverted_before);
+  w.Key("inverted_after").Int(f.inverted_after);
+  w.Key("min_scaled_jacobian_before").Number(f.min_sj_before);
+  w.Key("min_scaled_jacobian_after").Number(f.min_sj_after);
+  w.Key("sweeps").Int(f.sweeps);
+  w.Key("moves").Int(f.moves);
+  w.Key("untangle_moves").Int(f.untangle_moves);
+  w.Key("laplacian_moves").Int(f.laplacian_moves);
+  w.Key("optimisation_moves").Int(f.optimisation_moves);
+  w.Key("nodes_moved").Int(f.nodes_moved);
+  w.Key("projected_nodes").Int(f.projected_nodes);
+  w.Key("released_curves").Int(f.released_curves);
+  w.Key("released_nodes").Int(f.released_nodes);
+  w.Key("topology_ops").Int(f.topology_ops);
   w.EndObject();
 }
 
@@ -145,6 +202,8 @@ std::string ReportJson(const Pipeline::State& s) {
   WriteOptions(w, s);
   WriteStages(w, s);
   WriteStageInfo(w, s);
+  WriteFinalInfo(w, s);
+  WriteStageQuality(w, s);
   int last = -1;
   for (int i = 0; i < kStageCount; ++i)
     if (s.done[i] && s.meshes[i].HexCount() > 0) last = i;
@@ -153,6 +212,7 @@ std::string ReportJson(const Pipeline::State& s) {
     w.String(StageName(static_cast<Stage>(last)));
     WriteMesh(w, s.meshes[last]);
     WriteQuality(w, s.quality[last]);
+    WriteWorstElements(w, s, last);
   } else {
     w.Null();
   }

@@ -11,8 +11,10 @@
 #include "core/field/field.h"
 #include "core/geometry/bvh.h"
 #include "core/grid/grid.h"
+#include "core/mesh/node_constraints.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
+#include "core/smooth/smooth.h"
 
 namespace hex::pipeline {
 
@@ -50,6 +52,11 @@ struct Pipeline::State {
   GridInfo grid_info;
   grid::Grid grid;
   CoreInfo core_info;
+  /// Where each node of the matched mesh may move (filled by the matching stage).
+  mesh::NodeConstraints matched_constraints;
+  /// The quality stage's constraints (released curve nodes become surface nodes) and counts.
+  mesh::NodeConstraints final_constraints;
+  smooth::ImproveStats final_stats;
   std::array<HexMesh, kStageCount> meshes;
   std::array<std::vector<uint32_t>, kStageCount> boundary;  ///< BoundaryQuadsOf cache
   std::array<bool, kStageCount> boundary_done{};
