@@ -123,5 +123,11 @@ int main(int argc, char** argv) {
               r.stats.laplacian_moves, r.stats.optimisation_moves, r.stats.nodes_moved,
               q1.inverted, q1.min_scaled_jacobian, q1.mean_scaled_jacobian,
               q1.condition_in_1_2_fraction);
+  // FNV-1a over the bytes of the improved positions: equal natively and in WebAssembly.
+  uint64_t hash = 1469598103934665603ull;
+  const unsigned char* bytes = reinterpret_cast<const unsigned char*>(r.mesh.positions.data());
+  for (std::size_t i = 0; i < r.mesh.positions.size() * sizeof(double); ++i)
+    hash = (hash ^ bytes[i]) * 1099511628211ull;
+  std::printf("positions hash %016llx\n", static_cast<unsigned long long>(hash));
   return r.status == hex::Status::kOk ? 0 : 1;
 }

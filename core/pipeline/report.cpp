@@ -106,7 +106,10 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("projected_nodes").Int(f.projected_nodes);
   w.Key("released_curves").Int(f.released_curves);
   w.Key("released_nodes").Int(f.released_nodes);
+  w.Key("wrap_hexes").Int(f.wrap_hexes);
+  w.Key("three_on_curve_hexes").Int(f.three_on_curve_hexes);
   w.Key("topology_ops").Int(f.topology_ops);
+  w.Key("pillow_hexes").Int(f.pillow_hexes);
   w.EndObject();
 }
 

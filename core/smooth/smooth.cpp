@@ -15,6 +15,7 @@
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
 #include "core/smooth/projection.h"
+#include "core/smooth/topology.h"
 
 namespace hex::smooth {
 namespace {
@@ -681,10 +682,12 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
 
 }  // namespace
 
-ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
-                             const Surface& s, const features::Features& f,
-                             const geometry::Bvh& bvh, const ImproveOptions& o,
-                             const FractionFn& progress) {
+namespace {
+
+/** Untangling and smoothing of one mesh (no topology change). */
+ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, const Surface& s,
+                          const features::Features& f, const geometry::Bvh& bvh,
+                          const ImproveOptions& o, const FractionFn& progress) {
   ImproveResult r;
   if (!ValidConstraints(m, c, f, &r.message)) {
     r.status = Status::kInvalidOption;
@@ -718,6 +721,79 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
     r = {};
     r.status = Status::kInternal;
     r.message = "out of memory in the quality stage";
+  }
+  return r;
+}
+
+/** The boundary faces (indices into BoundaryFaces) whose patch is in `patches`. */
+std::vector<uint32_t> PatchFaces(const std::vector<BoundaryFace>& faces,
+                                 const mesh::NodeConstraints& c,
+                                 const std::vector<uint32_t>& patches) {
+  std::vector<uint32_t> out;
+  for (uint32_t i = 0; i < faces.size(); ++i)
+    for (uint32_t v : faces[i].nodes)
+      if (c.kind[v] == static_cast<uint8_t>(NodeKind::kSurface)) {
+        if (std::binary_search(patches.begin(), patches.end(), c.id[v])) out.push_back(i);
+        break;
+      }
+  return out;
+}
+
+/** Topological repair: pillows the patches under elements of the paper's two patterns and
+ * smooths again; keeps the result only if it raised the minimum scaled Jacobian without
+ * adding inverted elements. */
+void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
+                    const ImproveOptions& o, ImproveResult* r) {
+  const FeatureDefects d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
+  r->stats.wrap_hexes = d.wrap_hexes.size();
+  r->stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
+  if (d.patches.empty()) return;
+  const std::vector<uint32_t> region =
+      PatchFaces(BoundaryFaces(r->mesh), r->constraints, d.patches);
+  PillowResult p = PillowBoundary(r->mesh, r->constraints, region, o.pillow_depth);
+  if (p.status != Status::kOk) return;
+  ImproveOptions again = o;
+  again.repair_topology = false;
+  ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
+  const bool better = r2.status == Status::kOk && r2.stats.inverted_after <= r->stats.inverted_after &&
+                      r2.stats.min_sj_after > r->stats.min_sj_after;
+  std::string what = std::to_string(d.wrap_hexes.size()) + " elements with two boundary faces at a CL and " +
+                     std::to_string(d.three_on_curve_hexes.size()) +
+                     " with three face nodes on one CL (scaled Jacobian below the repair threshold); a pillow layer under " +
+                     std::to_string(d.patches.size()) + " SF patches (" + std::to_string(p.added_hexes) + " hexes) ";
+  if (!better) {
+    r->warnings.push_back({"topology_repair_rejected", what + "did not raise the minimum scaled Jacobian, so it was not kept"});
+    return;
+  }
+  r2.stats.inverted_before = r->stats.inverted_before;
+  r2.stats.min_sj_before = r->stats.min_sj_before;
+  r2.stats.released_curves = r->stats.released_curves;
+  r2.stats.released_nodes = r->stats.released_nodes;
+  r2.stats.moves += r->stats.moves;
+  r2.stats.sweeps += r->stats.sweeps;
+  r2.stats.wrap_hexes = r->stats.wrap_hexes;
+  r2.stats.three_on_curve_hexes = r->stats.three_on_curve_hexes;
+  r2.stats.topology_ops = d.patches.size();
+  r2.stats.pillow_hexes = p.added_hexes;
+  r2.warnings.insert(r2.warnings.begin(), r->warnings.begin(), r->warnings.end());
+  r2.warnings.push_back({"topology_repair", what + "raised the minimum scaled Jacobian from " +
+                                                std::to_string(r->stats.min_sj_after) + " to " +
+                                                std::to_string(r2.stats.min_sj_after)});
+  *r = std::move(r2);
+}
+
+}  // namespace
+
+ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
+                             const Surface& s, const features::Features& f,
+                             const geometry::Bvh& bvh, const ImproveOptions& o,
+                             const FractionFn& progress) {
+  ImproveResult r = ImproveOnce(m, c, s, f, bvh, o, progress);
+  if (r.status != Status::kOk || !o.repair_topology) return r;
+  try {
+    RepairTopology(s, f, bvh, o, &r);
+  } catch (const std::bad_alloc&) {
+    r.warnings.push_back({"topology_repair_rejected", "out of memory while pillowing"});
   }
   return r;
 }

@@ -37,6 +37,12 @@ struct ImproveOptions {
   /// or condition above condition_target (the rest of the mesh is already good).
   double sj_target = 0.8;
   double condition_target = 1.8;
+  /// Topological repair (core/smooth/topology.h): elements below repair_below_sj with two
+  /// boundary faces at a CL, or three face nodes on one CL, get a pillow layer under their
+  /// SF patch (copies pillow_depth x the edge length inward), kept only if it helps.
+  bool repair_topology = true;
+  double repair_below_sj = 0.3;
+  double pillow_depth = 0.3;
 };
 
 struct ImproveStats {
@@ -49,14 +55,19 @@ struct ImproveStats {
   std::size_t released_curves = 0;  ///< curves with at least one released node
   std::size_t released_nodes = 0;   ///< curve nodes released to the surface
   std::size_t projected_nodes = 0;  ///< constrained nodes snapped onto their target at start
-  std::size_t topology_ops = 0;     ///< topological repairs applied (see README: none yet)
+  std::size_t wrap_hexes = 0;       ///< elements with two boundary faces at a CL (below the repair SJ)
+  std::size_t three_on_curve_hexes = 0;  ///< elements with three face nodes on one CL (same)
+  std::size_t topology_ops = 0;     ///< SF patches pillowed (0 when the repair was not kept)
+  std::size_t pillow_hexes = 0;     ///< hexes the kept pillow added
   double min_sj_before = 0, min_sj_after = 0;
 };
 
 struct ImproveResult {
   Status status = Status::kOk;
   std::string message;
-  HexMesh mesh;                        ///< the input's topology, improved positions
+  /// Improved positions; the input's topology unless a pillow layer was kept (then new
+  /// nodes and hexes follow the input's, see ImproveStats::pillow_hexes).
+  HexMesh mesh;
   mesh::NodeConstraints constraints;   ///< as given, with released nodes now kSurface
   ImproveStats stats;
   std::vector<Warning> warnings;
@@ -65,7 +76,8 @@ struct ImproveResult {
 /// Improves `m` under constraints `c` (#N entries, ids into `f`, which were identified on
 /// `s`; `bvh` indexes `s`). Returns kInvalidOption for a constraint table of the wrong size
 /// or an id out of range, kCancelled when progress returns false; never throws. Elements
-/// still inverted after untangling give the warning `untangle_failed`.
+/// still inverted after untangling give the warning `untangle_failed`; a topological repair
+/// gives `topology_repair` (kept) or `topology_repair_rejected`.
 ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
                              const Surface& s, const features::Features& f,
                              const geometry::Bvh& bvh, const ImproveOptions& o,

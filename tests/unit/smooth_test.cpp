@@ -6,15 +6,21 @@
 
 #include <cmath>
 #include <cstdint>
+#include <algorithm>
+#include <array>
 #include <cstring>
+#include <map>
 #include <vector>
 
 #include "core/features/features.h"
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
+#include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
 #include "core/smooth/projection.h"
 #include "core/smooth/smooth.h"
+#include "core/smooth/topology.h"
+#include "core/smooth/worst_elements.h"
 #include "tests/unit/common/shapes.h"
 #include "tests/unit/common/surface_builder.h"
 
@@ -357,6 +363,135 @@ TEST(Smooth, AcuteCurveNodesAreReleasedWithAWarning) {
   const ImproveResult r2 = Improve(b, right);
   EXPECT_EQ(r2.stats.released_nodes, 0u);
   EXPECT_EQ(r2.constraints.kind[0], uint8_t(NodeKind::kCurve));
+}
+
+
+/** Conforming all-hex mesh: every face used by 1 or 2 hexes, and the boundary quads form a
+ * closed, consistently oriented 2-manifold (every directed boundary edge exactly once, and
+ * its reverse exactly once). */
+void ExpectConforming(const HexMesh& m) {
+  std::map<std::array<uint32_t, 4>, int> uses;
+  for (std::size_t h = 0; h < m.HexCount(); ++h)
+    for (int f = 0; f < 6; ++f) {
+      std::array<uint32_t, 4> k;
+      for (int i = 0; i < 4; ++i) k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
+      std::sort(k.begin(), k.end());
+      ++uses[k];
+    }
+  for (const auto& [k, n] : uses) EXPECT_LE(n, 2);
+  std::map<std::pair<uint32_t, uint32_t>, int> directed;
+  for (const BoundaryFace& bf : BoundaryFaces(m))
+    for (int i = 0; i < 4; ++i) ++directed[{bf.nodes[i], bf.nodes[(i + 1) % 4]}];
+  for (const auto& [e, n] : directed) {
+    EXPECT_EQ(n, 1) << e.first << "-" << e.second;
+    EXPECT_EQ(directed.count({e.second, e.first}), 1u) << e.first << "-" << e.second;
+  }
+}
+
+/** Boundary faces of `b` whose nodes are all on the plane coordinate[axis] == value. */
+std::vector<uint32_t> FacesOnPlane(const HexMesh& m, int axis, double value) {
+  std::vector<uint32_t> out;
+  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
+  for (uint32_t i = 0; i < faces.size(); ++i) {
+    bool on = true;
+    for (uint32_t v : faces[i].nodes) on = on && m.positions[3 * v + axis] == value;
+    if (on) out.push_back(i);
+  }
+  return out;
+}
+
+TEST(Topology, BoundaryFacesOfABlock) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 3);
+  EXPECT_EQ(BoundaryFaces(b.mesh).size(), 6u * 9u);
+  ExpectConforming(b.mesh);
+}
+
+TEST(Topology, PillowUnderOnePatchStaysConformingAndValid) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 2);
+  const std::vector<uint32_t> top = FacesOnPlane(b.mesh, 2, 1.0);
+  ASSERT_EQ(top.size(), 4u);
+  const PillowResult r = PillowBoundary(b.mesh, b.constraints, top, 0.3);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_EQ(r.added_hexes, 4u);
+  EXPECT_EQ(r.added_nodes, 9u);
+  EXPECT_EQ(r.mesh.HexCount(), 12u);
+  EXPECT_EQ(r.mesh.NodeCount(), 27u + 9u);
+  EXPECT_EQ(r.constraints.size(), r.mesh.NodeCount());
+  ExpectConforming(r.mesh);
+  // The 24 faces, plus one side face of the new layer along each of the 8 border edges.
+  EXPECT_EQ(BoundaryFaces(r.mesh).size(), 24u + 8u);
+  const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
+  EXPECT_EQ(q.inverted, 0u);
+  EXPECT_GT(q.min_scaled_jacobian, 0.2);
+  // The copy of the centre node of the top face is interior; copies on the border sit on
+  // the side patches.
+  std::size_t free_copies = 0, surface_copies = 0;
+  for (std::size_t v = 27; v < r.mesh.NodeCount(); ++v) {
+    free_copies += r.constraints.kind[v] == uint8_t(NodeKind::kFree);
+    surface_copies += r.constraints.kind[v] == uint8_t(NodeKind::kSurface);
+  }
+  EXPECT_EQ(free_copies, 1u);
+  EXPECT_EQ(surface_copies, 8u);
+}
+
+TEST(Topology, PillowAllAroundOneHex) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 1);
+  const PillowResult r = PillowBoundary(b.mesh, b.constraints, {0, 1, 2, 3, 4, 5}, 0.25);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_EQ(r.mesh.HexCount(), 7u);
+  EXPECT_EQ(r.mesh.NodeCount(), 16u);
+  ExpectConforming(r.mesh);
+  EXPECT_EQ(BoundaryFaces(r.mesh).size(), 6u);
+  EXPECT_EQ(quality::Summarize(r.mesh, nullptr).inverted, 0u);
+  EXPECT_EQ(PillowBoundary(b.mesh, b.constraints, {6}, 0.25).status, Status::kInvalidOption);
+}
+
+TEST(Topology, FindsWrapAndThreeOnCurvePatterns) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 2);
+  // Every hex of a 2x2x2 box block has boundary faces meeting at a box edge (a CL); they
+  // are flagged only when their quality is below the threshold.
+  EXPECT_EQ(FindFeatureDefects(b.mesh, b.constraints, md.features, 1.01).wrap_hexes.size(), 8u);
+  EXPECT_TRUE(FindFeatureDefects(b.mesh, b.constraints, md.features, 0.5).wrap_hexes.empty());
+  EXPECT_TRUE(FindFeatureDefects(b.mesh, b.constraints, md.features, 1.01).three_on_curve_hexes.empty());
+  // One hex whose bottom face has three consecutive nodes on curve 0.
+  Block one = BoxBlock(md, 1);
+  one.constraints.kind.assign(8, uint8_t(NodeKind::kFree));
+  for (int v : {0, 1, 2}) {
+    one.constraints.kind[v] = uint8_t(NodeKind::kCurve);
+    one.constraints.id[v] = 0;
+  }
+  one.constraints.kind[3] = uint8_t(NodeKind::kSurface);
+  one.constraints.id[3] = 2;
+  const FeatureDefects d = FindFeatureDefects(one.mesh, one.constraints, md.features, 1.01);
+  EXPECT_EQ(d.three_on_curve_hexes, std::vector<uint32_t>{0});
+  EXPECT_EQ(d.patches, std::vector<uint32_t>{2});
+}
+
+TEST(WorstElements, LowestFirstWithPlace) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 3);
+  // Shear the centre hex's +x+y+z node inwards (it is an interior node of the block).
+  const uint32_t v = (2 * 4 + 2) * 4 + 2;
+  b.mesh.positions[3 * v] -= 0.25;
+  const std::vector<WorstElement> w = WorstElements(b.mesh, &b.constraints, 10);
+  ASSERT_EQ(w.size(), 10u);
+  for (std::size_t i = 1; i < w.size(); ++i) EXPECT_LE(w[i - 1].scaled_jacobian, w[i].scaled_jacobian);
+  EXPECT_LT(w[0].scaled_jacobian, 0.9);
+  // The 8 hexes around the moved node come first, then the untouched ones by id: hex 0 (a
+  // block corner) and hex 1 (on a block edge).
+  EXPECT_EQ(w[8].id, 0u);
+  EXPECT_STREQ(w[8].where, "cv");
+  EXPECT_EQ(w[9].id, 1u);
+  EXPECT_STREQ(w[9].where, "cl");
+  const std::vector<WorstElement> nc = WorstElements(b.mesh, nullptr, 27);
+  EXPECT_EQ(nc.size(), 27u);
+  std::size_t interior = 0;
+  for (const WorstElement& e : nc) interior += std::string(e.where) == "interior";
+  EXPECT_EQ(interior, 1u);  // only the centre hex has no boundary face
 }
 
 }  // namespace
