@@ -469,6 +469,13 @@ bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   });
 }
 
+/** Hexes around v (with v at x) whose condition is above 2. */
+int OverCondition(const Work& w, uint32_t v, const Vec3& x) {
+  int over = 0;
+  ForHexes(w, v, [&](uint32_t h) { over += RateHex(Gather(w, h, v, x), 0, false, true).cond > 2.0; });
+  return over;
+}
+
 /** Ascent on the worst scaled Jacobian around v (FD gradient of the local minimum). */
 bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   const Vec3 x = NodePos(w, v);
@@ -479,7 +486,11 @@ bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   const double gn = NormK(g, k);
   if (!(gn > 0)) return false;
   const Vec3 d = FromBasis(basis, k, g * (0.2 * l / gn));
-  return LineSearch(w, v, d, 6, [&](const Trial& t) { return f(t.x) > q0 + 1e-9; });
+  // Raising the worst element must not push another one out of condition [1, 2].
+  const int over0 = OverCondition(w, v, x);
+  return LineSearch(w, v, d, 6, [&](const Trial& t) {
+    return f(t.x) > q0 + 1e-9 && OverCondition(w, v, t.x) <= over0;
+  });
 }
 
 /** Optimisation at v: raise the worst element around it, then lower the kappa objective. */

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <algorithm>
 #include <array>
 #include <cstring>
@@ -365,6 +366,74 @@ TEST(Smooth, AcuteCurveNodesAreReleasedWithAWarning) {
   EXPECT_EQ(r2.constraints.kind[0], uint8_t(NodeKind::kCurve));
 }
 
+
+TEST(Projector, PatchRestrictedClosestPointStaysOnItsPatch) {
+  const Model md = BoxModel();
+  Projector p(md.surface, md.features, *md.bvh);
+  const Vec3 q = {1.1, 0.5, 0.95};  // nearest to the x = 1 face, asked for the top face
+  const uint32_t side = md.features.surface_id[md.bvh->Closest(q).triangle];
+  const uint32_t top = md.features.surface_id[md.bvh->Closest({0.5, 0.5, 1.2}).triangle];
+  ASSERT_NE(side, top);
+  Vec3 x, n;
+  ASSERT_TRUE(p.OnPatch(top, q, &x, &n));
+  EXPECT_DOUBLE_EQ(x[2], 1.0);
+  EXPECT_DOUBLE_EQ(x[0], 1.0);
+  EXPECT_DOUBLE_EQ(n[2], 1.0);
+  ASSERT_TRUE(p.OnPatch(side, q, &x, &n));
+  EXPECT_DOUBLE_EQ(x[0], 1.0);
+  EXPECT_DOUBLE_EQ(x[2], 0.95);
+  EXPECT_FALSE(p.OnPatch(99, q, &x, &n));
+}
+
+/** A ball of radius 1: an n^3 block of [-1, 1]^3 whose boundary nodes are pushed radially
+ * onto a triangulated sphere and the interior nodes along with them (a crude "matched"
+ * mesh with bad elements near the cube's corners), every boundary node on SF patch 0. */
+Block BallBlock(const Model& md, int n) {
+  Block b;
+  for (int k = 0; k <= n; ++k)
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i) {
+        const Vec3 c = {2.0 * i / n - 1, 2.0 * j / n - 1, 2.0 * k / n - 1};
+        const double inf = std::fmax(std::fabs(c[0]), std::fmax(std::fabs(c[1]), std::fabs(c[2])));
+        const double two = geometry::Length(c);
+        const double s = two > 0 ? inf / two : 0;  // the cube's shells onto spheres
+        Vec3 p = {c[0] * s, c[1] * s, c[2] * s};
+        const bool bound = i == 0 || j == 0 || k == 0 || i == n || j == n || k == n;
+        if (bound) p = md.bvh->Closest(p).point;
+        b.mesh.positions.insert(b.mesh.positions.end(), p.begin(), p.end());
+        b.constraints.kind.push_back(bound ? uint8_t(NodeKind::kSurface) : uint8_t(NodeKind::kFree));
+        b.constraints.id.push_back(0);
+      }
+  const Block cube = BoxBlock(BoxModel(), n);
+  b.mesh.hexes = cube.mesh.hexes;
+  b.mesh.level = cube.mesh.level;
+  b.mesh.origin = cube.mesh.origin;
+  return b;
+}
+
+TEST(Smooth, BallBoundaryStaysOnTheSphereAndQualityRises) {
+  Surface s = testing::Sphere({0, 0, 0}, 1.0, 48, 24);
+  testing::FinishSurface(&s);
+  const Model md = MakeModel(std::move(s));
+  ASSERT_EQ(md.features.surfaces, 1u);
+  const Block b = BallBlock(md, 8);
+  const quality::QualitySummary q0 = quality::Summarize(b.mesh, nullptr);
+  const ImproveResult r = Improve(b, md), r2 = Improve(b, md);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  const quality::QualitySummary q1 = quality::Summarize(r.mesh, nullptr);
+  std::printf("ball of 512 hexes: min SJ %.3f -> %.3f, mean SJ %.3f -> %.3f, cond in [1,2] %.3f -> %.3f\n",
+              q0.min_scaled_jacobian, q1.min_scaled_jacobian, q0.mean_scaled_jacobian,
+              q1.mean_scaled_jacobian, q0.condition_in_1_2_fraction, q1.condition_in_1_2_fraction);
+  EXPECT_EQ(q1.inverted, 0u);
+  EXPECT_GT(q1.min_scaled_jacobian, q0.min_scaled_jacobian);
+  EXPECT_GT(q1.mean_scaled_jacobian, q0.mean_scaled_jacobian);
+  for (std::size_t v = 0; v < r.mesh.NodeCount(); ++v) {
+    if (r.constraints.kind[v] != uint8_t(NodeKind::kSurface)) continue;
+    const Vec3 p = {r.mesh.positions[3 * v], r.mesh.positions[3 * v + 1], r.mesh.positions[3 * v + 2]};
+    EXPECT_LE(std::sqrt(md.bvh->Closest(p).distance2), 1e-9 * 2 * std::sqrt(3.0)) << v;
+  }
+  EXPECT_EQ(r.mesh.positions, r2.mesh.positions);
+}
 
 /** Conforming all-hex mesh: every face used by 1 or 2 hexes, and the boundary quads form a
  * closed, consistently oriented 2-manifold (every directed boundary edge exactly once, and
