@@ -15,6 +15,7 @@
 #include "core/mesh/node_constraints.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
+#include "core/smooth/smooth.h"
 
 namespace hex::pipeline {
 
@@ -65,6 +66,9 @@ struct Pipeline::State {
   CoreInfo core_info;
   match::MatchStats match_stats;             ///< the matched stage's counts (report `matching`)
   mesh::NodeConstraints matched_constraints; ///< per node of meshes[kMatched], for the final stage
+  /// The quality stage's constraints (released curve nodes become surface nodes) and counts.
+  mesh::NodeConstraints final_constraints;
+  smooth::ImproveStats final_stats;
   std::array<HexMesh, kStageCount> meshes;
   std::array<std::vector<uint32_t>, kStageCount> boundary;  ///< BoundaryQuadsOf cache
   std::array<bool, kStageCount> boundary_done{};
