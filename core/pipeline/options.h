@@ -12,7 +12,7 @@ namespace hex::pipeline {
 
 struct MeshOptions {
   double size = 0;                  ///< coarsest (level-0) cell edge; 0 = longest bbox side / 8
-  int max_level = 5;                ///< deepest 3-refinement level (cell edge size / 3^L)
+  int max_level = 3;                ///< deepest 3-refinement level (cell edge size / 3^L)
   double feature_angle = 30;        ///< degrees: dihedral angle above which an edge is a CL
   double curvature_angle = 5;       ///< degrees: eps of the curvature criterion
   int min_layers = 3;               ///< thickness criterion: element layers across any wall

@@ -99,9 +99,13 @@ bool ParseStage(const std::string& name, Stage* out) {
 }
 
 bool StageAvailable(Stage s) {
-  // The quality stage improves the matched mesh: it is there exactly when matching is.
-  if (s == Stage::kFinal) return StageAvailable(Stage::kMatched);
-  return s <= Stage::kMatched;
+  // Runs end at the core stage in this build. The matching stage (core/match) exists and
+  // is unit-tested, but on the adaptive cores it still leaves folded buffer hexes (joint:
+  // 381 of the buffer layer at the defaults) and misses the distance target on joint, and
+  // the quality stage (core/smooth) makes real matched meshes worse (anchor: 465 folded
+  // buffer hexes in, 36,017 inverted elements out). Neither is enabled until they give
+  // valid meshes; see the README.
+  return s <= Stage::kCore;
 }
 
 Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
@@ -240,10 +244,10 @@ Status RunGrid(State& s, const ProgressFn& progress) {
       return ar.status;
     }
     // Schneiders' closure can spread refinement over whole regions where the refined
-    // region has concave corners (templates.h): past kClosureGrowth times the leaves the
+    // region has concave corners (templates.h): past kClosureGrowth (10) times the leaves the
     // field asked for, the grid is rebuilt one level coarser, and after that falls back
     // to the finest uniform grid within the budget (which needs no closure).
-    constexpr double kClosureGrowth = 3;
+    constexpr double kClosureGrowth = 10;
     const double cap = std::min<double>(s.options.max_cells, kClosureGrowth * ar.grid.cells.size());
     cr = mesh::BuildConformingGrid(ar.grid, cap, StageSpan(progress, Stage::kGrid, 0.75, 1.0));
     if (cr.status == Status::kTooManyCells && ar.finest_level > 0) {

@@ -86,7 +86,7 @@ TEST(PipelineTest, RunsToCoreAndReusesStages) {
   EXPECT_FALSE(p.Done(Stage::kFeatures));
   EXPECT_FALSE(p.Done(Stage::kCore));
   ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk);
-  EXPECT_EQ(p.LastDone(), Stage::kCore);  // matched/final not in this build
+  EXPECT_EQ(p.LastDone(), Stage::kCore);  // matched/final not enabled in this build
   bool warned = false;
   for (const Warning& w : p.Warnings()) warned |= w.code == "stage_not_implemented";
   EXPECT_TRUE(warned);
