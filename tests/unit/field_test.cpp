@@ -456,10 +456,16 @@ void CheckThinWalled(const std::string& name, double coarse_fraction,
     std::size_t straddling = 0;
     std::size_t thin = ThinCellsBruteForce(g, m.bvh, &straddling);
     MarkResult r = MarkCells(m.field, g, m.bvh, every);
-    EXPECT_EQ(r.thickness, thin) << name << " level " << level;
+    // Once the cells resolve the walls, cells next to acute CLs are exempt (field.h), so
+    // the marking may only find fewer than the brute force there.
+    if (TestCellSize(g, level) * o.min_layers > m.field.thickness_estimate) {
+      EXPECT_EQ(r.thickness, thin) << name << " level " << level;
+    } else {
+      EXPECT_LE(r.thickness, thin) << name << " level " << level;
+    }
     EXPECT_EQ(r.straddling, straddling) << name << " level " << level;
     thin_share.push_back(static_cast<double>(thin) / straddling);
-    ratio.push_back(static_cast<double>(thin) / g.cells.size());
+    ratio.push_back(static_cast<double>(r.thickness) / g.cells.size());
     std::printf(
         "[ field ] %s level %d: %zu cells, %zu straddling, %zu without "
         "interior neighbour\n",
