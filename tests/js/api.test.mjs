@@ -129,9 +129,9 @@ test('the API gives what the WASM CLI gives (report and exported file)', async (
 });
 
 test('re-mesh with stl = null re-uses the loaded model', async () => {
-  const a = await mesher.mesh(bytesOf(SMALL), { options: { maxLevel: 0 }, stage: LAST });
+  const a = await mesher.mesh(bytesOf(SMALL), { options: { maxLevel: 1 }, stage: LAST });
   const b = await mesher.mesh(null, { options: FAST, stage: LAST });
-  const c = await mesher.mesh(null, { options: { maxLevel: 0 }, stage: LAST });
+  const c = await mesher.mesh(null, { options: { maxLevel: 1 }, stage: LAST });
   assert.equal(b.report.input.triangles, a.report.input.triangles);
   assert.ok(b.report.grid.cells >= a.report.grid.cells);
   assert.equal(c.report.mesh.hexes, a.report.mesh.hexes);
@@ -242,7 +242,10 @@ test('a disposed session frees what it held', async () => {
   const module = m._backend._m;
   m.dispose();
   const left = module._liveHeapBytes();
-  assert.ok(left <= empty, `after dispose ${left} bytes are live, ${empty} before the run`);
+  // The module keeps one thing past the session: the 3-refinement template table
+  // (core/mesh/templates.cpp, about 40 KB), built on first use and shared by all sessions.
+  // The 20-run test above checks that nothing grows from run to run.
+  assert.ok(left <= empty + 65536, `after dispose ${left} bytes are live, ${empty} before the run`);
 });
 
 test('dispose: later calls reject with disposed', async () => {
