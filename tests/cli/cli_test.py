@@ -211,31 +211,52 @@ def options_and_usage(tmp):
           and r["mesh"]["hexes"] == r["grid"]["cells"], p.stderr)
 
 
-def adaptive_grid_preview(tmp):
-    """--dump-grid: the adaptive grid's leaves tile the level-0 box exactly, use several
-    levels, and are far fewer than a uniform grid at the finest level."""
+def hex_volumes(points, hexes):
+    """Volumes of VTK-order hexes: 24 tets about the centroid (faces split at their mean)."""
+    import numpy as np
+    faces = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (2, 3, 7, 6), (1, 2, 6, 5), (3, 0, 4, 7)]
+    p = points[hexes]
+    c = p.mean(1)
+    v = np.zeros(len(hexes))
+    for f in faces:
+        m = p[:, list(f)].mean(1)
+        for k in range(4):
+            a, b = p[:, f[k]] - c, p[:, f[(k + 1) % 4]] - c
+            v += np.einsum("ij,ij->i", a, np.cross(b, m - c)) / 6
+    return v
+
+
+def adaptive_grid_dump(tmp):
+    """--dump-grid: the conforming adaptive grid fills the level-0 box exactly, uses several
+    levels and templates, passes the judge (no hanging node), and is far smaller than a
+    uniform grid at the finest level."""
     import meshio
     import numpy as np
     stl = os.path.join(PUBLIC, "u_block.stl")
     out, rep, dump = (os.path.join(tmp, n) for n in ("ug.vtk", "ug.json", "ug_grid.vtk"))
     p = run([stl, "-o", out, "--stage", "grid", "--report", rep, "--max-level", "4",
              "--dump-grid", dump])
-    ok = p.returncode == 0 and "adaptive grid preview, not conforming" in p.stderr
-    check("--dump-grid runs and says it is a preview", ok, p.stderr)
+    ok = p.returncode == 0 and "conforming grid" in p.stderr
+    check("--dump-grid runs and writes the conforming grid", ok, p.stderr)
     if not ok:
         return
     m = meshio.read(dump)
     hexes = m.cells_dict["hexahedron"]
-    corners = m.points[hexes]
-    volume = np.prod(corners.max(1) - corners.min(1), axis=1).sum()
+    vols = hex_volumes(m.points, hexes)
     g = json.load(open(rep))["grid"]
     domain = np.prod(g["coarse_dims"]) * g["coarse_size"] ** 3
-    check("adaptive leaves tile the level-0 box", abs(volume - domain) <= 1e-9 * domain,
-          "%r vs %r" % (volume, domain))
+    check("conforming grid fills the level-0 box", abs(vols.sum() - domain) <= 1e-9 * domain and vols.min() > 0,
+          "%r vs %r, min %r" % (vols.sum(), domain, vols.min()))
     levels = np.unique(m.cell_data["level"][0])
+    templates = np.unique(m.cell_data["template"][0])
     uniform = np.prod(g["coarse_dims"]) * 27.0 ** levels.max()
-    check("adaptive grid mixes levels and is smaller than uniform",
-          len(levels) >= 3 and len(hexes) < 0.1 * uniform, "%s, %d vs %d" % (levels, len(hexes), uniform))
+    check("adaptive grid mixes levels and templates and is smaller than uniform",
+          len(levels) >= 3 and len(templates) >= 3 and len(hexes) < 0.1 * uniform,
+          "%s %s, %d vs %d" % (levels, templates, len(hexes), uniform))
+    j = judge(dump, None)
+    conf = j.get("conformity", {}) if j else {}
+    check("the judge finds the grid conforming with no hanging node",
+          bool(j) and conf.get("no_hanging_nodes") and conf.get("faces_at_most_2_hexes"), str(conf)[:300])
     p = run([stl, "-o", out, "--dump-grid", os.path.join(tmp, "g.txt")])
     check("--dump-grid with a bad extension exits 2", p.returncode == 2 and "dump-grid" in p.stderr,
           p.stderr)
@@ -249,7 +270,7 @@ def main():
         public = public_models(tmp)
         bad_files(tmp, public)
         options_and_usage(tmp)
-        adaptive_grid_preview(tmp)
+        adaptive_grid_dump(tmp)
     passed = sum(results)
     failed = len(results) - passed
     print("%d passed, %d failed" % (passed, failed))
