@@ -356,33 +356,12 @@ CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geo
 }
 
 std::vector<uint32_t> BoundaryQuads(const HexMesh& mesh) {
-  // Sorted face keys instead of a hash map: 20 bytes per face and no node allocations,
-  // which matters for multi-million-cell grids in a 4 GB WebAssembly heap.
-  struct Face {
-    std::array<uint32_t, 4> key;
-    uint32_t id;  // 6 * hex + face
-    bool operator<(const Face& o) const { return key != o.key ? key < o.key : id < o.id; }
-  };
-  std::size_t nh = mesh.HexCount();
-  std::vector<Face> faces(6 * nh);
-  for (std::size_t h = 0; h < nh; ++h)
-    for (int f = 0; f < 6; ++f) {
-      Face& x = faces[6 * h + f];
-      for (int c = 0; c < 4; ++c) x.key[c] = mesh.hexes[8 * h + kHexFaces[f][c]];
-      std::sort(x.key.begin(), x.key.end());
-      x.id = static_cast<uint32_t>(6 * h + f);
-    }
-  std::sort(faces.begin(), faces.end());
-  std::vector<uint8_t> boundary(6 * nh, 0);
-  for (std::size_t a = 0; a < faces.size();) {
-    std::size_t b = a + 1;
-    while (b < faces.size() && faces[b].key == faces[a].key) ++b;
-    if (b - a == 1) boundary[faces[a].id] = 1;
-    a = b;
-  }
+  // Sorted face keys (FaceNeighbors) instead of a hash map: 20 bytes per face and no node
+  // allocations, which matters for multi-million-cell grids in a 4 GB WebAssembly heap.
+  std::vector<int64_t> nb = FaceNeighbors(mesh);
   std::vector<uint32_t> quads;
-  for (std::size_t id = 0; id < boundary.size(); ++id) {
-    if (!boundary[id]) continue;
+  for (std::size_t id = 0; id < nb.size(); ++id) {
+    if (nb[id] >= 0) continue;
     std::size_t h = id / 6, f = id % 6;
     for (int c = 0; c < 4; ++c) quads.push_back(mesh.hexes[8 * h + kHexFaces[f][c]]);
   }
