@@ -227,9 +227,18 @@ test('no heap growth across 20 runs on one instance', async () => {
     assert.ok(r.report.mesh.hexes > 0);
     if (i % 2) assert.equal(r.report.mesh.hexes, first.report.mesh.hexes);
   }
-  // The last run was the sphere again, so the session holds what it held after the first:
-  // the C++ side must be back to the same live byte count, exactly.
-  assert.equal(liveHeapBytes(mesher), live, 'C++ live heap bytes after 20 runs vs after the first');
+  // The last run was the sphere again, so the session holds what it held after the first.
+  // Loading the same bytes again moves dlmalloc's in-use count by up to 16 bytes either way
+  // (measured: 5673352..5673384 over repeated sphere loads, not growing); a leak of 16 bytes
+  // or more per run adds at least 320 bytes over these 20 runs, which the bound catches.
+  const after20 = liveHeapBytes(mesher);
+  assert.ok(Math.abs(after20 - live) <= 64,
+            `C++ live heap bytes after 20 runs ${after20} vs after the first ${live}`);
+  // Re-meshing the held model (no new bytes) must come back to the same count exactly.
+  await mesher.mesh(null, { options: FAST, stage: LAST });
+  const held = liveHeapBytes(mesher);
+  for (let i = 0; i < 10; ++i) await mesher.mesh(null, { options: FAST, stage: LAST });
+  assert.equal(liveHeapBytes(mesher), held, 'C++ live heap bytes after 10 re-meshes of one model');
   assert.equal(await mesher.memoryBytes(), warm, 'wasm heap grew after the warm-up run');
 });
 
