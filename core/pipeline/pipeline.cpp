@@ -100,11 +100,11 @@ bool ParseStage(const std::string& name, Stage* out) {
 
 bool StageAvailable(Stage s) {
   // Runs end at the core stage in this build. The matching stage (core/match) exists and
-  // is unit-tested, but on the adaptive cores it still leaves folded buffer hexes (joint:
-  // 381 of the buffer layer at the defaults) and misses the distance target on joint, and
-  // the quality stage (core/smooth) makes real matched meshes worse (anchor: 465 folded
-  // buffer hexes in, 36,017 inverted elements out). Neither is enabled until they give
-  // valid meshes; see the README.
+  // is unit-tested, but on the adaptive cores it still leaves folded buffer hexes (u_block:
+  // 1,553 inverted elements at the defaults, joint: 381) and misses the distance target on
+  // joint; the quality stage (core/smooth) never adds an inverted element but leaves some
+  // (fandisk 131 -> 41, u_block 1,553 -> 1,068). Neither is enabled until they give valid
+  // meshes; see the README.
   return s <= Stage::kCore;
 }
 

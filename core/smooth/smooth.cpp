@@ -28,6 +28,11 @@ using mesh::NodeKind;
 using quality::HexPoints;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+/** Smoothing and optimisation moves keep every hex they touch at or above the smaller of
+ *  its current scaled Jacobian and this: a good element is never traded for a bad one. */
+constexpr double kKeepSj = 0.5;
+/** Untangling moves keep every hex at or above the smaller of its current SJ and this. */
+constexpr double kUntangleKeepSj = 0.2;
 /** Internal kind of a curve node released to the whole surface (output as kSurface). */
 constexpr uint8_t kAnySurface = 4;
 
@@ -225,6 +230,30 @@ double CachedMinSj(const Work& w, uint32_t v) {
   return q;
 }
 
+/** Quality around v with v at x, for the acceptance rules: inverted hexes (SJ <= 0), the
+ * worst SJ, and whether every hex keeps SJ >= min(its current SJ, floor). */
+struct Around {
+  int inverted = 0;
+  double min_sj = kInf;
+  bool keeps = true;
+};
+
+Around RateAround(const Work& w, uint32_t v, const Vec3& x, double floor) {
+  Around a;
+  ForHexes(w, v, [&](uint32_t h) {
+    const double q = RateHex(Gather(w, h, v, x), 0, true, false).sj;
+    a.inverted += q <= 0;
+    a.min_sj = std::min(a.min_sj, q);
+    a.keeps = a.keeps && q >= std::min(w.sj[h], floor);
+  });
+  return a;
+}
+
+/** The untangling order: fewer inverted hexes around the node, then a better worst one. */
+bool Better(const Around& a, const Around& b) {
+  return a.inverted < b.inverted || (a.inverted == b.inverted && a.min_sj > b.min_sj + 1e-12);
+}
+
 /** det of the corner frame c of p. */
 double CornerDet(const HexPoints& p, int c, Vec3* a, Vec3* b, Vec3* d) {
   const int* n = mesh::kCornerNeighbors[c];
@@ -389,26 +418,43 @@ Vec3 Tangential(const Vec3& d, const Vec3* basis, int k) {
   return r;
 }
 
-/** One untangling step at v: descent on Knupp's objective; true if v moved. */
+/** One untangling step at v; true if v moved. Three directions are tried in turn (descent
+ * on Knupp's objective, ascent on the worst scaled Jacobian, towards the neighbours'
+ * mean), each with a halving line search; a trial is taken only if it leaves fewer inverted
+ * hexes around v, or as many with a better worst one (Better), so untangling never adds
+ * an inverted element anywhere: only the hexes around v change. */
 bool UntangleNode(Work& w, uint32_t v) {
   Vec3 basis[3];
   const int k = MoveBasis(w, v, basis);
   const std::vector<uint32_t> nb = Neighbours(w, v);
   const double l = NodeScale(w, v, nb);
   if (k == 0 || !(l > 0)) return false;
-  const double beta = 0.05 * l * l * l;
   const Vec3 x = NodePos(w, v);
+  const Around now = RateAround(w, v, x, -kInf);
+  auto accept = [&](const Trial& t) {
+    const Around a = RateAround(w, v, t.x, kUntangleKeepSj);
+    return a.keeps && Better(a, now);
+  };
+  // Knupp: sum of max(0, beta - alpha) over the corner determinants that move with v.
+  const double beta = 0.05 * l * l * l;
   auto f = [&](const Vec3& y) { return LocalUntangle(w, v, y, beta); };
   const double f0 = f(x);
-  if (!(f0 > 0)) return false;
   Eigen::Vector3d g = Eigen::Vector3d::Zero();
-  if (!FdDerivatives(f, x, basis, k, 1e-4 * l, f0, &g, nullptr)) return false;
-  const double gn = NormK(g, k);
-  if (!(gn > 0)) return false;
-  const Vec3 d = FromBasis(basis, k, g * (-0.5 * l / gn));
-  return LineSearch(w, v, d, 12, [&](const Trial& t) { return f(t.x) < f0; });
+  if (f0 > 0 && FdDerivatives(f, x, basis, k, 1e-4 * l, f0, &g, nullptr)) {
+    const double gn = NormK(g, k);
+    if (gn > 0 && LineSearch(w, v, FromBasis(basis, k, g * (-0.5 * l / gn)), 8, accept)) return true;
+  }
+  auto q = [&](const Vec3& y) { return LocalMinSj(w, v, y); };
+  g.setZero();
+  if (FdDerivatives(q, x, basis, k, 1e-4 * l, now.min_sj, &g, nullptr)) {
+    const double gn = NormK(g, k);
+    if (gn > 0 && LineSearch(w, v, FromBasis(basis, k, g * (0.3 * l / gn)), 8, accept)) return true;
+  }
+  Vec3 mean{0, 0, 0};
+  for (uint32_t u : nb) mean = Add(mean, NodePos(w, u));
+  const Vec3 d = Tangential(Sub(Scale(mean, 1.0 / static_cast<double>(nb.size())), x), basis, k);
+  return Length(d) > 0 && LineSearch(w, v, d, 6, accept);
 }
-
 /** Smart Laplacian at v: towards the mean of its neighbours of the same dimension (all for
  * interior nodes, boundary ones for surface nodes, same-curve and corner ones for curve
  * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse. */
@@ -438,7 +484,7 @@ bool LaplaceNode(Work& w, uint32_t v) {
   const double q0 = CachedMinSj(w, v), f0 = LocalKappa(w, v, x);
   return LineSearch(w, v, d, 2, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6);
+    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && RateAround(w, v, t.x, kKeepSj).keeps;
   });
 }
 
@@ -465,7 +511,7 @@ bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   const double q0 = CachedMinSj(w, v);
   return LineSearch(w, v, FromBasis(basis, k, s), 4, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0;
+    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && RateAround(w, v, t.x, kKeepSj).keeps;
   });
 }
 
@@ -489,7 +535,8 @@ bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   // Raising the worst element must not push another one out of condition [1, 2].
   const int over0 = OverCondition(w, v, x);
   return LineSearch(w, v, d, 6, [&](const Trial& t) {
-    return f(t.x) > q0 + 1e-9 && OverCondition(w, v, t.x) <= over0;
+    return f(t.x) > q0 + 1e-9 && OverCondition(w, v, t.x) <= over0 &&
+           RateAround(w, v, t.x, kKeepSj).keeps;
   });
 }
 
@@ -594,26 +641,33 @@ void RateAll(Work& w) {
   }
 }
 
-/** Untangling sweeps over the nodes of inverted hexes and their neighbours. */
+/** Untangling sweeps over the nodes of inverted hexes and their neighbours. The first sweep
+ * visits every such node; later sweeps only those next to a node that moved (a node whose
+ * neighbourhood did not change would fail again). */
 bool Untangle(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   const std::size_t n = w.kind.size();
-  std::vector<uint8_t> mark(n);
+  std::vector<uint8_t> near(n), active(n, 1), next(n);
   for (int sweep = 0; sweep < o.untangle_sweeps; ++sweep) {
-    std::fill(mark.begin(), mark.end(), 0);
+    std::fill(near.begin(), near.end(), 0);
     bool any = false;
     for (uint32_t h = 0; h < w.sj.size(); ++h) {
       if (w.sj[h] > 0) continue;
       any = true;
-      for (int i = 0; i < 8; ++i) MarkRing(w, w.m->hexes[8 * h + i], &mark);
+      for (int i = 0; i < 8; ++i) MarkRing(w, w.m->hexes[8 * h + i], &near);
     }
     if (!any) return true;
     ++w.stats->sweeps;
+    std::fill(next.begin(), next.end(), 0);
     std::size_t moves = 0;
     for (uint32_t v = 0; v < n; ++v)
-      if (mark[v] && UntangleNode(w, v)) ++moves;
+      if (near[v] && active[v] && UntangleNode(w, v)) {
+        ++moves;
+        MarkRing(w, v, &next);
+      }
     w.stats->untangle_moves += moves;
     if (progress && !progress(0.3 * (sweep + 1) / o.untangle_sweeps)) return false;
     if (moves == 0) break;
+    active.swap(next);
   }
   return true;
 }
@@ -753,11 +807,57 @@ std::vector<uint32_t> PatchFaces(const std::vector<BoundaryFace>& faces,
 /** Topological repair: pillows the patches under elements of the paper's two patterns and
  * smooths again; keeps the result only if it raised the minimum scaled Jacobian without
  * adding inverted elements. */
+/** The insertion at three-on-curve faces (SplitThreeOnCurve), smoothed again; kept only if
+ * it leaves fewer inverted elements, or as many with a higher minimum scaled Jacobian. */
+void SplitAtCurves(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
+                   const ImproveOptions& o, const std::vector<uint32_t>& hexes, ImproveResult* r) {
+  PillowResult p = SplitThreeOnCurve(r->mesh, r->constraints, f, hexes, o.split_shrink);
+  if (p.status != Status::kOk || p.added_hexes == 0) return;
+  ImproveOptions again = o;
+  again.repair_topology = false;
+  ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
+  const std::size_t split = p.added_hexes / 5;
+  const bool better = r2.status == Status::kOk &&
+                      (r2.stats.inverted_after < r->stats.inverted_after ||
+                       (r2.stats.inverted_after == r->stats.inverted_after &&
+                        r2.stats.min_sj_after > r->stats.min_sj_after));
+  const std::string what = std::to_string(split) +
+                           " boundary hexes with three face nodes on one CL split by insertion (" +
+                           std::to_string(p.added_hexes) + " hexes added): inverted " +
+                           std::to_string(r->stats.inverted_after) + " -> " +
+                           std::to_string(r2.stats.inverted_after) + ", min scaled Jacobian " +
+                           std::to_string(r->stats.min_sj_after) + " -> " +
+                           std::to_string(r2.stats.min_sj_after);
+  if (!better) {
+    r->warnings.push_back({"curve_split_rejected", what + "; not kept"});
+    return;
+  }
+  ImproveStats st = r2.stats;
+  st.inverted_before = r->stats.inverted_before;
+  st.min_sj_before = r->stats.min_sj_before;
+  st.released_curves = r->stats.released_curves;
+  st.released_nodes = r->stats.released_nodes;
+  st.moves += r->stats.moves;
+  st.sweeps += r->stats.sweeps;
+  st.wrap_hexes = r->stats.wrap_hexes;
+  st.three_on_curve_hexes = r->stats.three_on_curve_hexes;
+  st.split_hexes = split;
+  st.topology_ops = r->stats.topology_ops + 1;
+  r2.stats = st;
+  r2.warnings.insert(r2.warnings.begin(), r->warnings.begin(), r->warnings.end());
+  r2.warnings.push_back({"curve_split", what});
+  *r = std::move(r2);
+}
+
 void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                     const ImproveOptions& o, ImproveResult* r) {
-  const FeatureDefects d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
+  FeatureDefects d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
   r->stats.wrap_hexes = d.wrap_hexes.size();
   r->stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
+  if (!d.three_on_curve_hexes.empty()) {
+    SplitAtCurves(s, f, bvh, o, d.three_on_curve_hexes, r);
+    if (r->stats.split_hexes > 0) d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
+  }
   if (d.patches.empty()) return;
   const std::vector<uint32_t> region =
       PatchFaces(BoundaryFaces(r->mesh), r->constraints, d.patches);
@@ -784,7 +884,8 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
   r2.stats.sweeps += r->stats.sweeps;
   r2.stats.wrap_hexes = r->stats.wrap_hexes;
   r2.stats.three_on_curve_hexes = r->stats.three_on_curve_hexes;
-  r2.stats.topology_ops = d.patches.size();
+  r2.stats.topology_ops = r->stats.topology_ops + d.patches.size();
+  r2.stats.split_hexes = r->stats.split_hexes;
   r2.stats.pillow_hexes = p.added_hexes;
   r2.warnings.insert(r2.warnings.begin(), r->warnings.begin(), r->warnings.end());
   r2.warnings.push_back({"topology_repair", what + "raised the minimum scaled Jacobian from " +

@@ -1,14 +1,20 @@
 // The quality stage (Zhang & Huang section 2.5): improves a boundary-matched hex mesh by
-// moving nodes under their constraints (mesh::NodeConstraints), in three phases:
-//  1. untangling: Knupp's objective sum_k max(0, beta - alpha_k) over the corner (and
-//     centre) Jacobian determinants around each node of an inverted element;
+// moving nodes under their constraints (mesh::NodeConstraints), in four phases:
+//  1. untangling, at the nodes around inverted elements: three directions in turn
+//     (descent on Knupp's sum_k max(0, beta - alpha_k) over the corner and centre Jacobian
+//     determinants, ascent on the worst scaled Jacobian, the neighbours' mean), a move
+//     taken only if it leaves fewer inverted hexes around the node, or as many with a
+//     better worst one, and no hex it touches drops below min(its SJ, 0.2): untangling
+//     never adds an inverted element;
 //  2. smart Laplacian: a node moves to its neighbours' average (tangential part for
-//     boundary nodes) only if no element it touches ends below the neighbourhood's current
-//     worst scaled Jacobian and the condition objective does not rise;
+//     boundary nodes) only if the local worst scaled Jacobian does not drop, the condition
+//     objective falls, and no hex it touches drops below min(its SJ, 0.5);
 //  3. optimisation: per node, a damped Newton step (Eigen, finite-difference gradient and
 //     Hessian in the node's 3, 2 or 1 free directions) on sum of kappa^2 over the corner
 //     matrices it moves, and an ascent step on the worst scaled Jacobian around it; the
-//     same monotone acceptance rule.
+//     same monotone acceptance rule;
+//  4. topological repair (topology.h): insertion at boundary faces with three nodes on one
+//     CL, then pillowing under SF patches, each kept only if it improves the result.
 // Surface nodes are re-projected onto their SF patch (patch-restricted closest point),
 // curve nodes move along their polyline by arc length, corners stay fixed. A CL edge with
 // sin(theta) < release_sin (theta: the solid's interior angle there, acute) releases the
@@ -43,6 +49,9 @@ struct ImproveOptions {
   bool repair_topology = true;
   double repair_below_sj = 0.3;
   double pillow_depth = 0.3;
+  /// Insertion at three-on-curve faces (SplitThreeOnCurve): how far the copies go towards
+  /// the hex (and face) centre.
+  double split_shrink = 0.4;
 };
 
 struct ImproveStats {
@@ -57,7 +66,8 @@ struct ImproveStats {
   std::size_t projected_nodes = 0;  ///< constrained nodes snapped onto their target at start
   std::size_t wrap_hexes = 0;       ///< elements with two boundary faces at a CL (below the repair SJ)
   std::size_t three_on_curve_hexes = 0;  ///< elements with three face nodes on one CL (same)
-  std::size_t topology_ops = 0;     ///< SF patches pillowed (0 when the repair was not kept)
+  std::size_t topology_ops = 0;     ///< kept topological operations (insertion, pillow)
+  std::size_t split_hexes = 0;      ///< three-on-curve hexes split by the kept insertion
   std::size_t pillow_hexes = 0;     ///< hexes the kept pillow added
   double min_sj_before = 0, min_sj_after = 0;
 };

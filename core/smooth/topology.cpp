@@ -261,9 +261,113 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
     for (int k = 0; k < 4; ++k) r.mesh.hexes.push_back(bf.nodes[k]);
     if (!m.level.empty()) r.mesh.level.push_back(m.level[bf.hex]);
     if (!m.origin.empty()) r.mesh.origin.push_back(static_cast<uint8_t>(HexOrigin::kBuffer));
+    if (!m.templ.empty()) r.mesh.templ.push_back(m.templ[bf.hex]);
     ++r.added_hexes;
   }
   r.mesh.quality.clear();
+  return r;
+}
+
+namespace {
+
+/** The boundary face of h with three consecutive nodes on one curve and the fourth on a
+ *  patch, when h has exactly one boundary face: (face index into faces, patch); else -1. */
+std::pair<int64_t, int64_t> SplittableFace(const std::vector<BoundaryFace>& faces, std::size_t i,
+                                           std::size_t j, const CurveIndex& ci,
+                                           const mesh::NodeConstraints& c) {
+  if (j - i != 1) return {-1, -1};
+  const uint32_t* n = faces[i].nodes;
+  for (int r = 0; r < 4; ++r) {
+    const uint32_t fourth = n[(r + 3) % 4];
+    if (c.kind[fourth] != static_cast<uint8_t>(NodeKind::kSurface)) continue;
+    if (ShareCurve(ci, c, {n[r], n[(r + 1) % 4], n[(r + 2) % 4]}))
+      return {static_cast<int64_t>(i), static_cast<int64_t>(c.id[fourth])};
+  }
+  return {-1, -1};
+}
+
+/** Signed volume sign of a hex from the sum of its corner determinants. */
+bool PositiveHex(const HexMesh& m, const std::array<uint32_t, 8>& h) {
+  double s = 0;
+  for (int k = 0; k < 8; ++k) {
+    const int* nb = mesh::kCornerNeighbors[k];
+    const Vec3 p = Pos(m, h[k]);
+    s += Dot(Sub(Pos(m, h[nb[0]]), p), Cross(Sub(Pos(m, h[nb[1]]), p), Sub(Pos(m, h[nb[2]]), p)));
+  }
+  return s > 0;
+}
+
+}  // namespace
+
+PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
+                               const features::Features& f, const std::vector<uint32_t>& hexes,
+                               double shrink) {
+  PillowResult r;
+  if (c.size() != m.NodeCount()) {
+    r.status = Status::kInvalidOption;
+    r.message = "split: constraint table size differs from the node count";
+    return r;
+  }
+  const CurveIndex ci = BuildCurveIndex(f);
+  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
+  std::vector<uint8_t> wanted(m.HexCount(), 0);
+  for (uint32_t h : hexes)
+    if (h < m.HexCount()) wanted[h] = 1;
+  r.mesh = m;
+  r.constraints = c;
+  r.mesh.quality.clear();
+  auto add_node = [&](const Vec3& x, NodeKind kind, uint32_t id) {
+    const uint32_t v = static_cast<uint32_t>(r.mesh.NodeCount());
+    r.mesh.positions.insert(r.mesh.positions.end(), x.begin(), x.end());
+    r.constraints.kind.push_back(static_cast<uint8_t>(kind));
+    r.constraints.id.push_back(id);
+    ++r.added_nodes;
+    return v;
+  };
+  for (std::size_t i = 0; i < faces.size();) {
+    std::size_t j = i;
+    while (j < faces.size() && faces[j].hex == faces[i].hex) ++j;
+    const uint32_t h = faces[i].hex;
+    const auto [fi, patch] = wanted[h] ? SplittableFace(faces, i, j, ci, c) : std::pair<int64_t, int64_t>{-1, -1};
+    i = j;
+    if (fi < 0) continue;
+    const int bface = faces[fi].face;
+    std::array<uint32_t, 8> old{};
+    for (int k = 0; k < 8; ++k) old[k] = m.hexes[8 * h + k];
+    Vec3 centre{0, 0, 0}, fcentre{0, 0, 0};
+    for (int k = 0; k < 8; ++k)
+      for (int a = 0; a < 3; ++a) centre[a] += Pos(m, old[k])[a] / 8;
+    bool on_face[8] = {};
+    for (int k = 0; k < 4; ++k) {
+      on_face[mesh::kHexFaces[bface][k]] = true;
+      for (int a = 0; a < 3; ++a) fcentre[a] += Pos(m, old[mesh::kHexFaces[bface][k]])[a] / 4;
+    }
+    std::array<uint32_t, 8> cp{};
+    for (int k = 0; k < 8; ++k) {
+      const Vec3 x = Pos(m, old[k]);
+      const Vec3& to = on_face[k] ? fcentre : centre;
+      Vec3 y;
+      for (int a = 0; a < 3; ++a) y[a] = x[a] + shrink * (to[a] - x[a]);
+      cp[k] = on_face[k] ? add_node(y, NodeKind::kSurface, static_cast<uint32_t>(patch))
+                         : add_node(y, NodeKind::kFree, 0);
+    }
+    for (int k = 0; k < 8; ++k) r.mesh.hexes[8 * h + k] = cp[k];
+    for (int fc = 0; fc < 6; ++fc) {
+      if (fc == bface) continue;
+      std::array<uint32_t, 8> nh{};
+      for (int k = 0; k < 4; ++k) {
+        nh[k] = cp[mesh::kHexFaces[fc][k]];
+        nh[k + 4] = old[mesh::kHexFaces[fc][k]];
+      }
+      if (!PositiveHex(r.mesh, nh))
+        for (int k = 0; k < 4; ++k) std::swap(nh[k], nh[k + 4]);
+      r.mesh.hexes.insert(r.mesh.hexes.end(), nh.begin(), nh.end());
+      if (!m.level.empty()) r.mesh.level.push_back(m.level[h]);
+      if (!m.origin.empty()) r.mesh.origin.push_back(m.origin[h]);
+      if (!m.templ.empty()) r.mesh.templ.push_back(m.templ[h]);
+      ++r.added_hexes;
+    }
+  }
   return r;
 }
 

@@ -64,4 +64,18 @@ struct PillowResult {
 PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
                             const std::vector<uint32_t>& region, double depth);
 
+/// The paper's "insertion" at a boundary face with three consecutive nodes on one CL
+/// (a 180-degree turn inside one quad, which no node move can open): each hex of `hexes`
+/// that has exactly one boundary face, with three consecutive nodes on one curve and the
+/// fourth on an SF patch, is pillowed on its own. Its 8 nodes get copies inside it (the
+/// boundary face's copies inside that face, on its patch; the others `shrink` of the way to
+/// the hex centre, kFree); the hex becomes the shrunk copy plus one hex on each of its five
+/// other faces, so the boundary quad becomes five quads and the straight angle at the
+/// middle curve node is split between two of them. Conforming: every face the neighbours
+/// see is unchanged. Hexes that do not fit the pattern are left alone (added_hexes counts
+/// what was added: 5 per split hex).
+PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
+                               const features::Features& f, const std::vector<uint32_t>& hexes,
+                               double shrink);
+
 }  // namespace hex::smooth

@@ -22,6 +22,7 @@
 #include "core/smooth/smooth.h"
 #include "core/smooth/topology.h"
 #include "core/smooth/worst_elements.h"
+#include "tests/unit/common/mesh_checks.h"
 #include "tests/unit/common/shapes.h"
 #include "tests/unit/common/surface_builder.h"
 
@@ -538,6 +539,99 @@ TEST(Topology, FindsWrapAndThreeOnCurvePatterns) {
   const FeatureDefects d = FindFeatureDefects(one.mesh, one.constraints, md.features, 1.01);
   EXPECT_EQ(d.three_on_curve_hexes, std::vector<uint32_t>{0});
   EXPECT_EQ(d.patches, std::vector<uint32_t>{2});
+}
+
+TEST(Topology, SplitThreeOnCurveReplacesOneHexBySixAndTheQuadByFive) {
+  const Model md = BoxModel();
+  // A one-hex block has six boundary faces: not the pattern (exactly one), left alone.
+  Block one = BoxBlock(md, 1);
+  for (int v : {0, 1, 2}) {
+    one.constraints.kind[v] = uint8_t(NodeKind::kCurve);
+    one.constraints.id[v] = 0;
+  }
+  one.constraints.kind[3] = uint8_t(NodeKind::kSurface);
+  one.constraints.id[3] = 2;
+  const PillowResult none = SplitThreeOnCurve(one.mesh, one.constraints, md.features, {0}, 0.4);
+  ASSERT_EQ(none.status, Status::kOk) << none.message;
+  EXPECT_EQ(none.added_hexes, 0u);
+  // In a 3x3x3 block the centre hex of the bottom layer has one boundary face (its bottom);
+  // put three of that face's nodes on curve 0 and the fourth on patch 2.
+  Block b = BoxBlock(md, 3);
+  const uint32_t centre = (0 * 3 + 1) * 3 + 1;  // i=1, j=1, k=0 in BoxBlock's order
+  const std::vector<BoundaryFace> faces = BoundaryFaces(b.mesh);
+  std::size_t centre_faces = 0;
+  uint32_t bottom[4] = {};
+  for (const BoundaryFace& f : faces)
+    if (f.hex == centre) std::copy(f.nodes, f.nodes + 4, bottom), ++centre_faces;
+  ASSERT_EQ(centre_faces, 1u) << "BoxBlock numbering changed";
+  mesh::NodeConstraints c = b.constraints;
+  for (int r = 0; r < 3; ++r) {
+    c.kind[bottom[r]] = uint8_t(NodeKind::kCurve);
+    c.id[bottom[r]] = 0;
+  }
+  c.kind[bottom[3]] = uint8_t(NodeKind::kSurface);
+  c.id[bottom[3]] = 2;
+  const PillowResult r = SplitThreeOnCurve(b.mesh, c, md.features, {centre}, 0.4);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_EQ(r.added_hexes, 5u);
+  EXPECT_EQ(r.added_nodes, 8u);
+  EXPECT_EQ(r.mesh.HexCount(), 27u + 5u);
+  EXPECT_EQ(r.constraints.size(), r.mesh.NodeCount());
+  ExpectConforming(r.mesh);
+  // The one quad became five; the total volume is unchanged and nothing is inverted.
+  EXPECT_EQ(BoundaryFaces(r.mesh).size(), faces.size() + 4);
+  const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
+  EXPECT_EQ(q.inverted, 0u);
+  EXPECT_GT(q.min_scaled_jacobian, 0.2);
+  EXPECT_TRUE(hex::testing::IsClosedManifold(r.mesh));
+  EXPECT_NEAR(hex::testing::CheckBoundary(r.mesh).enclosed_volume, 1.0, 1e-12);
+  // The straight angle at the middle curve node is split: it is a corner of five boundary
+  // quads (it was of four: the split quad's two trapezoids replace the quad), and the four
+  // copies on the old quad are surface nodes of its patch.
+  std::size_t at_middle = 0;
+  for (const BoundaryFace& f : BoundaryFaces(r.mesh))
+    for (uint32_t v : f.nodes) at_middle += v == bottom[1];
+  EXPECT_EQ(at_middle, 5u);
+  std::size_t on_patch = 0;
+  for (std::size_t v = 64; v < r.mesh.NodeCount(); ++v)
+    on_patch += r.constraints.kind[v] == uint8_t(NodeKind::kSurface) && r.constraints.id[v] == 2;
+  EXPECT_EQ(on_patch, 4u);
+}
+
+TEST(Smooth, UntanglingNeverAddsAnInvertedElement) {
+  // Blocks folded in many places (several perturbation sizes and block sizes): no element
+  // that was fine before untangling ends inverted, and the count only goes down.
+  const Model md = BoxModel();
+  ImproveOptions o;
+  o.iterations = 0;
+  o.laplacian_sweeps = 0;
+  o.repair_topology = false;
+  std::size_t folded_cases = 0;
+  for (int n : {4, 6, 8})
+    for (double amp : {0.5, 0.7, 0.9, 1.1}) {
+      Block b = BoxBlock(md, n);
+      Perturb(&b, n, amp);
+      std::vector<double> before(b.mesh.HexCount());
+      for (std::size_t h = 0; h < b.mesh.HexCount(); ++h) {
+        quality::HexPoints p;
+        for (int i = 0; i < 8; ++i)
+          for (int a = 0; a < 3; ++a) p[i][a] = b.mesh.positions[3 * b.mesh.hexes[8 * h + i] + a];
+        before[h] = quality::ScaledJacobian(p);
+      }
+      const ImproveResult r = Improve(b, md, o);
+      ASSERT_EQ(r.status, Status::kOk) << r.message;
+      folded_cases += r.stats.inverted_before > 0;
+      EXPECT_LE(r.stats.inverted_after, r.stats.inverted_before) << n << " " << amp;
+      for (std::size_t h = 0; h < r.mesh.HexCount(); ++h) {
+        if (!(before[h] > 0.2)) continue;
+        quality::HexPoints p;
+        for (int i = 0; i < 8; ++i)
+          for (int a = 0; a < 3; ++a) p[i][a] = r.mesh.positions[3 * r.mesh.hexes[8 * h + i] + a];
+        EXPECT_GE(quality::ScaledJacobian(p), std::min(before[h], 0.2) - 1e-9)
+            << "n " << n << " amp " << amp << " hex " << h << " was " << before[h];
+      }
+    }
+  EXPECT_GE(folded_cases, 8u);
 }
 
 TEST(WorstElements, LowestFirstWithPlace) {
