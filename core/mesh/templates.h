@@ -29,6 +29,12 @@
 // The seed's (d) "two node-sharing edges" (3 marks on a face) and (b) "two edge-sharing
 // faces" (6 marks) are NOT templates of this build: the closure rule turns them into (c)
 // and (a) (Schneiders' closure), at the cost of extra fine cells there.
+// A constraint on adding them: a hex mesh has an even number of boundary quads (6 * hexes
+// = 2 * inner faces + boundary faces). An L3 leaf carries 1 + 7 + 7 + 3 + 3 = 21 quads on
+// its five other faces, so its face with 3 marks needs an odd number of quads. "5 fine
+// squares + 3 quads fanning to the free corner" (8 quads) is therefore impossible; and as
+// F2's L faces must use the same pattern, F2 cannot use it either once L3 exists
+// (tests/unit/mesh_templates_test.cpp checks the counts).
 //
 // Closure rule (ClosePattern): a pattern that is not one of the above becomes
 //   - its face, when all its marks lie on one face (a face diagonal, 3 corners of a face);

@@ -197,6 +197,34 @@ TEST(TemplatesTest, EachTemplateFillsTheLeafConformingly) {
   }
 }
 
+TEST(TemplatesTest, EveryTemplateHasAnEvenNumberOfLeafBoundaryQuads) {
+  // In any hex mesh 6 * #hexes = 2 * #inner faces + #boundary faces, so a template's
+  // quads on the leaf boundary are even in number. With the face patterns fixed by the
+  // existing templates (1, 3, 7 or 9 quads for 0, 1, 2 or 4 marks), this decides which
+  // face pattern a new template may put on a face with 3 marked corners ("L").
+  for (int p = 0; p < 255; ++p) {
+    uint8_t pat = static_cast<uint8_t>(p);
+    if (!mesh::Admissible(pat)) continue;
+    std::size_t quads = 0;
+    for (int f = 0; f < 6; ++f) quads += ExpectedFacePattern(f, pat).size();
+    EXPECT_EQ(quads % 2, 0u) << "pattern " << p;
+  }
+  // L3 (corners 0, 2, 3: the L on face z=0): the five other faces carry the existing
+  // patterns and add up to an odd count, so the L pattern must have an odd number of
+  // quads; "5 fine squares + 3 quads fanning to the free corner" (8) admits no L3.
+  // F2 (faces x=0 and y=max, 0x99 | 0xcc): the four faces other than its two L faces add
+  // up to an even count, so F2 allows any L pattern. kHexFaces order: -z +z -y +y +x -x.
+  auto others = [](uint8_t marks, std::initializer_list<int> skip) {
+    std::size_t n = 0;
+    for (int f = 0; f < 6; ++f)
+      if (std::find(skip.begin(), skip.end(), f) == skip.end())
+        n += ExpectedFacePattern(f, marks).size();
+    return n;
+  };
+  EXPECT_EQ(others(0x0d, {0}), 21u);     // 1 + 7 + 7 + 3 + 3: odd
+  EXPECT_EQ(others(0xdd, {0, 1}), 32u);  // 9 + 9 + 7 + 7: even
+}
+
 TEST(TemplatesTest, MinimumScaledJacobianPerTemplate) {
   // The figures written in core/mesh/templates.h.
   const std::pair<uint8_t, double> kExpected[] = {{0x00, 1.0}, {0x01, 0.577}, {0x09, 0.485}, {0x0f, 0.480}};
