@@ -80,7 +80,7 @@ const std::vector<OptionInfo>& OptionTable() {
       {"smooth-iterations", "smoothIterations", "integer",
        "quality stage: smoothing sweeps", "final"},
       {"core-margin", "coreMargin", "number",
-       "core cells closer to the surface than this fraction of their size are removed", "core"},
+       "before matching, core cells closer to the surface than this fraction of their size are removed", "matched"},
       {"sizing", "sizing", "json",
        "sizing field (JSON; the CLI takes --sizing FILE.json)", "field"},
   };

@@ -331,7 +331,10 @@ std::string EmptyCoreAdvice(const State& s) {
 
 Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreOptions co;
-  co.margin = s.options.core_margin;
+  // The margin makes room for the matching stage's buffer layer. Where the core is the
+  // output (this build has no matching stage) it would only erode the mesh: joint at the
+  // defaults loses 36% of its volume with the 0.3 margin against 19% without.
+  co.margin = StageAvailable(Stage::kMatched) ? s.options.core_margin : 0.0;
   mesh::CoreResult cr = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
                                           StageSpan(progress, Stage::kCore, 0, 1));
   if (cr.status != Status::kOk) {

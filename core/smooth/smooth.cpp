@@ -858,7 +858,7 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
     SplitAtCurves(s, f, bvh, o, d.three_on_curve_hexes, r);
     if (r->stats.split_hexes > 0) d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
   }
-  if (d.patches.empty()) return;
+  if (!o.pillow_patches || d.patches.empty()) return;
   const std::vector<uint32_t> region =
       PatchFaces(BoundaryFaces(r->mesh), r->constraints, d.patches);
   PillowResult p = PillowBoundary(r->mesh, r->constraints, region, o.pillow_depth);

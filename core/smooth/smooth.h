@@ -43,12 +43,17 @@ struct ImproveOptions {
   /// or condition above condition_target (the rest of the mesh is already good).
   double sj_target = 0.8;
   double condition_target = 1.8;
-  /// Topological repair (core/smooth/topology.h): elements below repair_below_sj with two
-  /// boundary faces at a CL, or three face nodes on one CL, get a pillow layer under their
-  /// SF patch (copies pillow_depth x the edge length inward), kept only if it helps.
+  /// Topological repair (core/smooth/topology.h): elements below repair_below_sj with three
+  /// face nodes on one CL are split by insertion; with pillow_patches, elements with two
+  /// boundary faces at a CL or three face nodes on one CL also get a pillow layer under
+  /// their SF patch (copies pillow_depth x the edge length inward); each kept only if it helps.
   bool repair_topology = true;
   double repair_below_sj = 0.3;
   double pillow_depth = 0.3;
+  /// The pillow under whole SF patches (after the insertion). Off by default: on the public
+  /// models it measured (fandisk, u_block, blobby, dragknob) it was never kept, and trying
+  /// it costs a second full pass over the mesh.
+  bool pillow_patches = false;
   /// Insertion at three-on-curve faces (SplitThreeOnCurve): how far the copies go towards
   /// the hex (and face) centre.
   double split_shrink = 0.4;
