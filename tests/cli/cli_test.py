@@ -43,7 +43,6 @@ REJECT = {
     "nan_coords_cube.stl": "triangle",
     # Open, and the winding number cannot decide its inside: the core falls apart (issue 13).
     "open_holes_elephant.stl": "cannot be decided",
-    "open_teapot.stl": "cannot be decided",
 }
 REPAIR = {
     "solid_header_binary_dragknob.stl": None,
@@ -54,6 +53,8 @@ REPAIR = {
     "duplicate_facets_pinion.stl": "duplicates_removed",
     "nonmanifold_scad_example017.stl": "nonmanifold_edges",
     "self_intersecting_two_spheres.stl": "shells",
+    # Open, but its holes are small: the winding number decides, and it meshes as one piece.
+    "open_teapot.stl": "open_edges",
 }
 
 results = []
@@ -166,6 +167,9 @@ def bad_files(tmp, public):
                 continue
             codes = [w["code"] for w in r["warnings"]]
             check("repair " + name, code is None or code in codes, "warnings %s" % codes)
+            if code == "open_edges":  # bad/README: mesh as one piece, or reject
+                check("open file meshes as one piece " + name,
+                      r["core"]["pieces"] == 1 and r["core"]["volume_fraction"] > 0.9, str(r["core"]))
             if j is None or not check_judged(name, p, r, j) or name not in SAME_MODEL:
                 continue
             source = SAME_MODEL[name]
@@ -180,13 +184,12 @@ def bad_files(tmp, public):
 
 
 def repair_one(name, code, tmp):
-    """Meshes a bad file that must be repaired or meshed with a warning; judges the mesh
-    unless the file is open (whether those should mesh at all is the app's issue 13 item)."""
+    """Meshes a bad file that must be repaired or meshed with a warning; judges the mesh."""
     p, out, rep = mesh(os.path.join(BAD, name), tmp)
     if p.returncode != 0:
         return p, None, None
     r = json.load(open(rep))
-    j = judge(out) if code != "open_edges" else None
+    j = judge(out)
     os.remove(out)
     return p, r, j
 
