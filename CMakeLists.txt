@@ -11,6 +11,7 @@ endif()
 option(HEXMESH_TESTS "Build the GoogleTest suites (native only)" ON)
 option(HEXMESH_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(HEXMESH_FUZZ "Build the libFuzzer targets (clang only)" OFF)
+option(HEXMESH_TOOLS "Build the CLI and the benchmarks (tools/; native only)" ON)
 
 # Same floating-point contraction rules natively and in WebAssembly, so both builds give
 # the same numbers (geogram's Emscripten settings do the same).
@@ -35,7 +36,9 @@ add_subdirectory(core)
 if(EMSCRIPTEN)
   add_subdirectory(wasm)
 else()
-  add_subdirectory(tools)
+  if(HEXMESH_TOOLS)
+    add_subdirectory(tools)
+  endif()
   if(HEXMESH_TESTS)
     enable_testing()
     add_subdirectory(tests)
