@@ -5,19 +5,39 @@
 // Every public model must mesh (exit 0) on both sides: a failure on either side fails the
 // test, whatever the other side did. A bad file must be rejected (exit 2) or meshed (exit 0)
 // as ../shared/corpus/bad/README.md says; exit 1 (internal error) or a signal fails.
-// The models run at the default options (about 1.5 min on 2 cores); HEXMESH_PARITY_ARGS
-// adds options (e.g. "--max-level 1" for a quick run).
+//
+// What runs, and why: every public model is compared, but only DEFAULT_MODELS (small ones,
+// about 1 s each natively) at the default options; the others at --max-level 1, or at
+// --max-level 2 where level 1 leaves no core (LEVEL_2_MODELS; the test fails if they stop
+// meshing there). tests/cli/cli_test.py already meshes and judges every public model at the
+// defaults natively; comparing all 19 at the defaults here as well took 449 s of the suite's
+// 742 s (2 cores), and the lead's later stages make default runs slower still. The cheap runs
+// still cover every model through read, features, grid and core. Bad files run at
+// --max-level 2, where the README's reject/repair outcome holds for each of them (at level 1
+// the non-manifold example017 has no core). HEXMESH_PARITY_DEFAULTS=all runs every file at
+// the default options (the full comparison, ~12 min); HEXMESH_PARITY_ARGS adds options to
+// every run.
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 import { test } from 'node:test';
 
 import {
-  BAD_DIR, NATIVE_CLI, PUBLIC_DIR, WASM_MODULE, jsonDiff, requireFile, runNative, runWasm,
-  stlFiles, stripTimings, tempDir, withoutTimings,
+  BAD_DIR, NATIVE_CLI, PUBLIC_DIR, WASM_MODULE, jsonDiff, mapLimit, requireFile, runNative,
+  runWasm, stlFiles, stripTimings, tempDir, withoutTimings,
 } from './helpers.mjs';
 
 const MESH_ARGS = (process.env.HEXMESH_PARITY_ARGS ?? '').split(/\s+/).filter(Boolean);
+const ALL_DEFAULTS = process.env.HEXMESH_PARITY_DEFAULTS === 'all';
+const DEFAULT_MODELS = ['dragknob.stl', 'sphere.stl', 'u_block.stl'];
+const LEVEL_2_MODELS = ['mech_test.stl', 'scad_example019.stl'];
+const BAD_ARGS = ['--max-level', '2'];
+
+/** Options for a public model (see the header). */
+function publicArgs(name) {
+  if (ALL_DEFAULTS || DEFAULT_MODELS.includes(name)) return [];
+  return ['--max-level', LEVEL_2_MODELS.includes(name) ? '2' : '1'];
+}
 
 function checkBuilds() {
   requireFile(NATIVE_CLI, 'build it with tools/build native');
@@ -26,14 +46,14 @@ function checkBuilds() {
 
 /** Runs both CLIs on `stl`, each in its own folder with the same relative output names
     (the CLI names its outputs in messages); returns both results. */
-async function runBoth(stl, dir) {
+async function runBoth(stl, dir, extra = []) {
   const outs = {}, cwd = {};
   for (const kind of ['native', 'wasm']) {
     cwd[kind] = path.join(dir, kind);
     fs.mkdirSync(cwd[kind], { recursive: true });
     outs[kind] = { mesh: path.join(cwd[kind], 'out.vtk'), report: path.join(cwd[kind], 'report.json') };
   }
-  const args = [stl, '-o', 'out.vtk', '--report', 'report.json', ...MESH_ARGS];
+  const args = [stl, '-o', 'out.vtk', '--report', 'report.json', ...extra, ...MESH_ARGS];
   const [native, wasm] = await Promise.all([runNative(args, { cwd: cwd.native }),
                                             runWasm(args, { cwd: cwd.wasm })]);
   return { native, wasm, outs };
@@ -55,10 +75,14 @@ function readIfExists(p) {
 
 test('WASM and native CLI agree on every public model', async (t) => {
   checkBuilds();
+  const names = stlFiles(PUBLIC_DIR).map((p) => path.basename(p));
+  for (const n of [...DEFAULT_MODELS, ...LEVEL_2_MODELS]) assert.ok(names.includes(n), `${n} is not in the corpus`);
   const dir = tempDir('hexmesh-parity-');
   for (const stl of stlFiles(PUBLIC_DIR)) {
-    await t.test(path.basename(stl), async () => {
-      const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
+    const name = path.basename(stl);
+    const extra = publicArgs(name);
+    await t.test(`${name} ${extra.join(' ') || '(defaults)'}`, async () => {
+      const { native, wasm, outs } = await runBoth(stl, path.join(dir, name), extra);
       assert.equal(native.code, 0, `native CLI failed:\n${native.stderr}`);
       assert.equal(wasm.code, 0, `WASM CLI failed:\n${wasm.stderr}`);
       assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
@@ -79,8 +103,9 @@ test('WASM and native CLI agree on every bad file (message and exit code)', asyn
   checkBuilds();
   const dir = tempDir('hexmesh-bad-');
   for (const stl of stlFiles(BAD_DIR)) {
-    await t.test(path.basename(stl), async () => {
-      const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)));
+    const extra = ALL_DEFAULTS ? [] : BAD_ARGS;
+    await t.test(`${path.basename(stl)} ${extra.join(' ') || '(defaults)'}`, async () => {
+      const { native, wasm, outs } = await runBoth(stl, path.join(dir, path.basename(stl)), extra);
       const expected = expectedBadExits(path.basename(stl));
       assert.ok(expected.includes(native.code), `native exit ${native.code}, expected ${expected}:\n${native.stderr}`);
       assert.ok(expected.includes(wasm.code), `WASM exit ${wasm.code}, expected ${expected}:\n${wasm.stderr}`);
@@ -118,15 +143,18 @@ test('WASM and native CLI agree on usage and file errors and --help', async (t) 
     [sphere, '-o', 'x.vtk', '--max-level', '0', '--report', '/'],
   ];
   const dir = tempDir('hexmesh-usage-');
-  let k = 0;
-  for (const args of cases) {
+  // Each WASM CLI start costs ~2 s (compiling the module), so two cases run at a time.
+  const runs = await mapLimit(cases, 2, async (args, k) => {
+    const cwd = { native: path.join(dir, `${k}n`), wasm: path.join(dir, `${k}w`) };
+    fs.mkdirSync(cwd.native);
+    fs.mkdirSync(cwd.wasm);
+    const [native, wasm] = await Promise.all([runNative(args, { cwd: cwd.native }),
+                                              runWasm(args, { cwd: cwd.wasm })]);
+    return { native, wasm, cwd };
+  });
+  for (const [k, args] of cases.entries()) {
     await t.test(args.join(' ') || '(no arguments)', async () => {
-      const cwd = { native: path.join(dir, `${k}n`), wasm: path.join(dir, `${k}w`) };
-      k += 1;
-      fs.mkdirSync(cwd.native);
-      fs.mkdirSync(cwd.wasm);
-      const [native, wasm] = await Promise.all([runNative(args, { cwd: cwd.native }),
-                                                runWasm(args, { cwd: cwd.wasm })]);
+      const { native, wasm, cwd } = runs[k];
       assert.equal(wasm.code, native.code);
       assert.equal(wasm.stdout, native.stdout);
       assert.equal(stripTimings(wasm.stderr), stripTimings(native.stderr));
