@@ -4,9 +4,15 @@ each mesh judged by the independent judge (../shared/eval/judge.py: a valid all-
 boundary a closed 2-manifold); and on every file of ../shared/corpus/bad, where the repaired
 files must mesh like the public model they came from.
 
+Each model is meshed at the defaults once. A repaired bad file whose mesh is byte-identical to
+its source model's (all five SAME_MODEL files today) reuses the source's judge verdict instead
+of judging the same mesh again (the judge is most of this suite's time: 44-68 s for joint and
+mech_test alone). Public models and bad files share one pool of JOBS workers.
+
 Prints 'N passed, M failed' and exits non-zero on any failure. HEXMESH_CLI_MODELS=a,b limits
 the public models (for a quick run); the default is all of them."""
 import concurrent.futures
+import hashlib
 import json
 import os
 import subprocess
@@ -87,15 +93,22 @@ def judge(mesh_path, stl=None, samples=2000):
     return j
 
 
+def digest(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
 def mesh_and_judge(stl, tmp, with_geometry):
-    """Meshes `stl` at the default options and judges the mesh; (process, report, judge)."""
+    """Meshes `stl` at the default options and judges the mesh; (process, report, judge,
+    sha256 of the mesh file)."""
     p, out, rep = mesh(stl, tmp)
     if p.returncode != 0:
-        return p, None, None
+        return p, None, None, None
     r = json.load(open(rep))
     j = judge(out, stl if with_geometry else None, 4000 if with_geometry else 2000)
+    h = digest(out)
     os.remove(out)
-    return p, r, j
+    return p, r, j, h
 
 
 def check_judged(name, p, r, j):
@@ -121,28 +134,27 @@ def check_judged(name, p, r, j):
     return True
 
 
-def public_models(tmp):
-    """Every public model (or HEXMESH_CLI_MODELS) at the defaults, judged; returns
-    {name: (report, judge)} of those that meshed and were judged."""
+def public_names():
     names = sorted(f[:-4] for f in os.listdir(PUBLIC) if f.endswith(".stl"))
     only = [n for n in os.environ.get("HEXMESH_CLI_MODELS", "").split(",") if n]
-    if only:
-        names = [n for n in names if n in only]
-    with concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
-        futures = [pool.submit(mesh_and_judge, os.path.join(PUBLIC, n + ".stl"), tmp, n in GEOMETRY_JUDGED)
-                   for n in names]
-        done = {}
-        for name, f in zip(names, futures):
-            p, r, j = f.result()
-            if check_judged(name, p, r, j):
-                done[name] = (r, j)
+    return [n for n in names if n in only] if only else names
+
+
+def public_models(futures):
+    """Checks every public model (or HEXMESH_CLI_MODELS) meshed at the defaults and judged;
+    returns {name: (report, judge, mesh sha256)} of those that meshed and were judged."""
+    done = {}
+    for name, f in futures.items():
+        p, r, j, h = f.result()
+        if check_judged(name, p, r, j):
+            done[name] = (r, j, h)
     return done
 
 
 def same_model(bad_name, r, j, source):
     """A repaired bad file's mesh against its source model's: hexes and volume agree."""
     name = "%s meshes like %s" % (bad_name, source[0])
-    sr, sj = source[1]
+    sr, sj = source[1][:2]
     hexes, shexes = r["mesh"]["hexes"], sr["mesh"]["hexes"]
     check(name + ": hex count within %.1f%%" % (100 * HEX_COUNT_TOL),
           abs(hexes - shexes) <= HEX_COUNT_TOL * shexes, "%d vs %d hexes" % (hexes, shexes))
@@ -151,44 +163,55 @@ def same_model(bad_name, r, j, source):
           "%.6g vs %.6g" % (vol, svol))
 
 
-def bad_files(tmp, public):
+def bad_files(tmp, public, futures):
     for name, needle in REJECT.items():
         p, out, _ = mesh(os.path.join(BAD, name), tmp)
         ok = (p.returncode == 2 and p.stderr.startswith("hexmesh: error:") and needle in p.stderr
               and not os.path.exists(out))
         check("reject " + name, ok, "exit %d, stderr %r" % (p.returncode, p.stderr))
-    with concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
-        futures = [pool.submit(repair_one, name, code, tmp) for name, code in REPAIR.items()]
-        for (name, code), f in zip(REPAIR.items(), futures):
-            p, r, j = f.result()
-            if p.returncode != 0:
-                check("repair " + name, False, "exit %d: %s" % (p.returncode, p.stderr))
-                continue
-            codes = [w["code"] for w in r["warnings"]]
-            check("repair " + name, code is None or code in codes, "warnings %s" % codes)
-            if j is None or not check_judged(name, p, r, j) or name not in SAME_MODEL:
-                continue
-            source = SAME_MODEL[name]
-            if source not in public:  # limited by HEXMESH_CLI_MODELS, or failed above
-                sp, sr, sj = mesh_and_judge(os.path.join(PUBLIC, source + ".stl"), tmp, False)
-                if sp.returncode == 0:
-                    public[source] = (sr, sj)
-            if source in public:
-                same_model(name, r, j, (source, public[source]))
-            else:
-                check(name + " has its source model " + source, False, "%s does not mesh" % source)
+    for name, code in REPAIR.items():
+        p, r, j, reused = futures[name].result()
+        if p.returncode != 0:
+            check("repair " + name, False, "exit %d: %s" % (p.returncode, p.stderr))
+            continue
+        codes = [w["code"] for w in r["warnings"]]
+        check("repair " + name, code is None or code in codes, "warnings %s" % codes)
+        if reused:
+            print("   %s: mesh byte-identical to %s's; its judge verdict is reused" % (name, reused), flush=True)
+        if j is None or not check_judged(name, p, r, j) or name not in SAME_MODEL:
+            continue
+        source = SAME_MODEL[name]
+        if source not in public:  # limited by HEXMESH_CLI_MODELS, or failed above
+            sp, sr, sj, sh = mesh_and_judge(os.path.join(PUBLIC, source + ".stl"), tmp, False)
+            if sp.returncode == 0:
+                public[source] = (sr, sj, sh)
+        if source in public:
+            same_model(name, r, j, (source, public[source]))
+        else:
+            check(name + " has its source model " + source, False, "%s does not mesh" % source)
 
 
-def repair_one(name, code, tmp):
+def repair_one(name, code, tmp, source):
     """Meshes a bad file that must be repaired or meshed with a warning; judges the mesh
-    unless the file is open (whether those should mesh at all is the app's issue 13 item)."""
+    unless the file is open (whether those should mesh at all is the app's issue 13 item),
+    or unless it is byte-identical to the mesh of its source model (`source`, the future of
+    that model's mesh_and_judge, or None): then the source's verdict is returned.
+    Returns (process, report, judge, name of the source whose verdict was reused or None)."""
     p, out, rep = mesh(os.path.join(BAD, name), tmp)
     if p.returncode != 0:
-        return p, None, None
+        return p, None, None, None
     r = json.load(open(rep))
-    j = judge(out) if code != "open_edges" else None
+    j, reused = None, None
+    if source is not None:
+        # The pool runs jobs in submission order and the public models were submitted
+        # first, so this waits only for a job that is already running.
+        sp, _, sj, sh = source.result()
+        if sp.returncode == 0 and sj is not None and sh == digest(out):
+            j, reused = sj, SAME_MODEL[name]
+    if j is None and code != "open_edges":
+        j = judge(out)
     os.remove(out)
-    return p, r, j
+    return p, r, j, reused
 
 
 def options_and_usage(tmp):
@@ -266,9 +289,13 @@ def main():
     if not os.path.exists(CLI):
         print("FAIL: %s not built (run tools/build)" % CLI)
         return 1
-    with tempfile.TemporaryDirectory() as tmp:
-        public = public_models(tmp)
-        bad_files(tmp, public)
+    with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
+        pub = {n: pool.submit(mesh_and_judge, os.path.join(PUBLIC, n + ".stl"), tmp, n in GEOMETRY_JUDGED)
+               for n in public_names()}
+        rep = {name: pool.submit(repair_one, name, code, tmp, pub.get(SAME_MODEL.get(name)))
+               for name, code in REPAIR.items()}
+        public = public_models(pub)
+        bad_files(tmp, public, rep)
         options_and_usage(tmp)
         adaptive_grid_dump(tmp)
     passed = sum(results)
