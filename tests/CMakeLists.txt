@@ -2,7 +2,14 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # One test binary per stage: tests/unit/<stage>_*test.cpp -> hexmesh_<stage>_tests.
-set(HEXMESH_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "the read-only shared/ folder (corpus, judge)")
+# Default: $HEXMESH_SHARED_DIR when set at configure time (as tools/test and tools/sanitize
+# read it), else ../shared next to the checkout.
+if(DEFINED ENV{HEXMESH_SHARED_DIR})
+  set(_shared_default "$ENV{HEXMESH_SHARED_DIR}")
+else()
+  set(_shared_default "${PROJECT_SOURCE_DIR}/../shared")
+endif()
+set(HEXMESH_SHARED_DIR "${_shared_default}" CACHE PATH "the read-only shared/ folder (corpus, judge)")
 foreach(stage ${HEXMESH_STAGES})
   file(GLOB _tsrc CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/${stage}_*test.cpp)
   if(_tsrc)
