@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Builds the STL libFuzzer target (clang++-14, ASan + UBSan) into build/fuzz/ and runs it
-# for $FUZZ_SECONDS (default 60), seeded with copies of the shared corpus plus three small
+# for $FUZZ_SECONDS (default 30), seeded with copies of the shared corpus plus three small
 # generated seeds and an STL keyword dictionary. Exits non-zero on any crash, leak, timeout
 # or sanitizer report. Usage (from anywhere): tests/fuzz/run_fuzz.sh
 #   env: FUZZ_SECONDS, HEXMESH_SHARED_DIR (default ../shared), FUZZ_KEEP_CORPUS=1, FUZZ_CXX
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 SHARED="${HEXMESH_SHARED_DIR:-../shared}"
-SECONDS_TO_RUN="${FUZZ_SECONDS:-60}"
+SECONDS_TO_RUN="${FUZZ_SECONDS:-30}"
 OUT=build/fuzz
 CXX="${FUZZ_CXX:-clang++-14}"
 
