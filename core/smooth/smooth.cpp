@@ -455,9 +455,11 @@ bool UntangleNode(Work& w, uint32_t v) {
   const Vec3 d = Tangential(Sub(Scale(mean, 1.0 / static_cast<double>(nb.size())), x), basis, k);
   return Length(d) > 0 && LineSearch(w, v, d, 6, accept);
 }
+
 /** Smart Laplacian at v: towards the mean of its neighbours of the same dimension (all for
  * interior nodes, boundary ones for surface nodes, same-curve and corner ones for curve
- * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse. */
+ * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse and
+ * no hex it touches drops below min(its SJ, kKeepSj). */
 bool LaplaceNode(Work& w, uint32_t v) {
   Vec3 basis[3];
   const int k = MoveBasis(w, v, basis);
