@@ -204,6 +204,7 @@ unsigned MovingCorners(int i) {
 struct LocalRate {
   double min_sj = kInf;
   double kappa = 0;
+  bool keeps = true;  ///< every hex keeps SJ >= min(its current SJ, kKeepSj) (with want_sj)
 };
 
 LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj) {
@@ -211,6 +212,7 @@ LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj) {
   ForHexes(w, v, [&](uint32_t h) {
     const HexRate hr = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), want_sj, false);
     r.min_sj = std::min(r.min_sj, hr.sj);
+    r.keeps = r.keeps && hr.sj >= std::min(w.sj[h], kKeepSj);
     r.kappa = r.kappa < kInf ? r.kappa + hr.kappa2 : kInf;
   });
   return r;
@@ -486,7 +488,7 @@ bool LaplaceNode(Work& w, uint32_t v) {
   const double q0 = CachedMinSj(w, v), f0 = LocalKappa(w, v, x);
   return LineSearch(w, v, d, 2, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && RateAround(w, v, t.x, kKeepSj).keeps;
+    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && r.keeps;
   });
 }
 
@@ -513,7 +515,7 @@ bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   const double q0 = CachedMinSj(w, v);
   return LineSearch(w, v, FromBasis(basis, k, s), 4, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && RateAround(w, v, t.x, kKeepSj).keeps;
+    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && r.keeps;
   });
 }
 
@@ -537,8 +539,8 @@ bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   // Raising the worst element must not push another one out of condition [1, 2].
   const int over0 = OverCondition(w, v, x);
   return LineSearch(w, v, d, 6, [&](const Trial& t) {
-    return f(t.x) > q0 + 1e-9 && OverCondition(w, v, t.x) <= over0 &&
-           RateAround(w, v, t.x, kKeepSj).keeps;
+    const Around a = RateAround(w, v, t.x, kKeepSj);
+    return a.min_sj > q0 + 1e-9 && a.keeps && OverCondition(w, v, t.x) <= over0;
   });
 }
 
@@ -809,6 +811,27 @@ std::vector<uint32_t> PatchFaces(const std::vector<BoundaryFace>& faces,
 /** Topological repair: pillows the patches under elements of the paper's two patterns and
  * smooths again; keeps the result only if it raised the minimum scaled Jacobian without
  * adding inverted elements. */
+/** Replaces *r by the re-smoothed result r2 of a kept topological repair: the counts of
+ * the start (before, released, defects found) and the moves so far carry over, r's
+ * warnings come first, then `done`. The caller adds its own operation counts. */
+void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
+  const ImproveStats& a = r->stats;
+  ImproveStats& b = r2->stats;
+  b.inverted_before = a.inverted_before;
+  b.min_sj_before = a.min_sj_before;
+  b.released_curves = a.released_curves;
+  b.released_nodes = a.released_nodes;
+  b.moves += a.moves;
+  b.sweeps += a.sweeps;
+  b.wrap_hexes = a.wrap_hexes;
+  b.three_on_curve_hexes = a.three_on_curve_hexes;
+  b.topology_ops = a.topology_ops;
+  b.split_hexes = a.split_hexes;
+  r2->warnings.insert(r2->warnings.begin(), r->warnings.begin(), r->warnings.end());
+  r2->warnings.push_back(std::move(done));
+  *r = std::move(*r2);
+}
+
 /** The insertion at three-on-curve faces (SplitThreeOnCurve), smoothed again; kept only if
  * it leaves fewer inverted elements, or as many with a higher minimum scaled Jacobian. */
 void SplitAtCurves(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
@@ -834,21 +857,9 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
     r->warnings.push_back({"curve_split_rejected", what + "; not kept"});
     return;
   }
-  ImproveStats st = r2.stats;
-  st.inverted_before = r->stats.inverted_before;
-  st.min_sj_before = r->stats.min_sj_before;
-  st.released_curves = r->stats.released_curves;
-  st.released_nodes = r->stats.released_nodes;
-  st.moves += r->stats.moves;
-  st.sweeps += r->stats.sweeps;
-  st.wrap_hexes = r->stats.wrap_hexes;
-  st.three_on_curve_hexes = r->stats.three_on_curve_hexes;
-  st.split_hexes = split;
-  st.topology_ops = r->stats.topology_ops + 1;
-  r2.stats = st;
-  r2.warnings.insert(r2.warnings.begin(), r->warnings.begin(), r->warnings.end());
-  r2.warnings.push_back({"curve_split", what});
-  *r = std::move(r2);
+  KeepRepair(r, &r2, {"curve_split", what});
+  r->stats.split_hexes = split;
+  r->stats.topology_ops += 1;
 }
 
 void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
@@ -878,22 +889,12 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
     r->warnings.push_back({"topology_repair_rejected", what + "did not raise the minimum scaled Jacobian, so it was not kept"});
     return;
   }
-  r2.stats.inverted_before = r->stats.inverted_before;
-  r2.stats.min_sj_before = r->stats.min_sj_before;
-  r2.stats.released_curves = r->stats.released_curves;
-  r2.stats.released_nodes = r->stats.released_nodes;
-  r2.stats.moves += r->stats.moves;
-  r2.stats.sweeps += r->stats.sweeps;
-  r2.stats.wrap_hexes = r->stats.wrap_hexes;
-  r2.stats.three_on_curve_hexes = r->stats.three_on_curve_hexes;
-  r2.stats.topology_ops = r->stats.topology_ops + d.patches.size();
-  r2.stats.split_hexes = r->stats.split_hexes;
-  r2.stats.pillow_hexes = p.added_hexes;
-  r2.warnings.insert(r2.warnings.begin(), r->warnings.begin(), r->warnings.end());
-  r2.warnings.push_back({"topology_repair", what + "raised the minimum scaled Jacobian from " +
-                                                std::to_string(r->stats.min_sj_after) + " to " +
-                                                std::to_string(r2.stats.min_sj_after)});
-  *r = std::move(r2);
+  const std::string raised = what + "raised the minimum scaled Jacobian from " +
+                             std::to_string(r->stats.min_sj_after) + " to " +
+                             std::to_string(r2.stats.min_sj_after);
+  KeepRepair(r, &r2, {"topology_repair", raised});
+  r->stats.topology_ops += d.patches.size();
+  r->stats.pillow_hexes = p.added_hexes;
 }
 
 }  // namespace
