@@ -20,3 +20,5 @@ foreach(stage ${HEXMESH_STAGES})
     gtest_discover_tests(hexmesh_${stage}_tests DISCOVERY_TIMEOUT 60)
   endif()
 endforeach()
+# The staged-fit test builds its folded input with the grid, core and matching stages.
+target_link_libraries(hexmesh_smooth_tests PRIVATE hexmesh_match hexmesh_grid hexmesh_mesh)

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 
+#include "core/geometry/vec3.h"
 #include "core/mesh/conforming.h"
 #include "core/mesh/hex_topology.h"
 
@@ -16,6 +17,9 @@ using geometry::Vec3;
 /** Distance to the surface, relative to the cell size, below which a point counts as on
  *  the surface. */
 constexpr double kOnSurface = 1e-6;
+/** A boundary node is seen from outside when one direction makes a cosine of at least this
+ *  with the outward normal of every boundary quad at it. */
+constexpr double kVisibleCos = 0.05;
 
 Vec3 Node(const HexMesh& m, uint32_t v) {
   return {m.positions[3 * v], m.positions[3 * v + 1], m.positions[3 * v + 2]};
@@ -192,13 +196,76 @@ std::vector<uint32_t> NonManifoldNodes(const HexMesh& m, const std::vector<uint3
   return bad;
 }
 
-/** Removes kept cells until the kept boundary is a closed 2-manifold; returns how many.
- *  At each bad node the kept cell with the fewest kept face neighbours goes. */
-std::size_t MakeManifold(const HexMesh& m, const std::vector<int64_t>& nb, std::vector<uint8_t>* keep) {
+/** Boundary nodes that no single direction sees from outside: for each, the candidates
+ *  (the area-weighted and the plain mean of the outward unit normals of its boundary quads,
+ *  each normal, the mean of each pair) all make a cosine below `tau` with some quad's
+ *  normal. A buffer layer cannot grow out of such a node without folding (HO-C's normal
+ *  test, ../shared/reference/matching-and-quality.md section 1, with candidates instead of
+ *  146 sphere samples). */
+std::vector<uint32_t> InvisibleNodes(const HexMesh& m, const std::vector<uint32_t>& bfaces, double tau) {
+  std::vector<std::pair<uint32_t, uint32_t>> at;  // (node, boundary face index)
+  at.reserve(4 * bfaces.size());
+  std::vector<Vec3> normal(bfaces.size()), area(bfaces.size());
+  for (std::size_t q = 0; q < bfaces.size(); ++q) {
+    const uint32_t h = bfaces[q] / 6, f = bfaces[q] % 6;
+    Vec3 c[4];
+    for (int k = 0; k < 4; ++k) {
+      const uint32_t v = m.hexes[8 * h + kHexFaces[f][k]];
+      c[k] = Node(m, v);
+      at.push_back({v, static_cast<uint32_t>(q)});
+    }
+    area[q] = geometry::Cross(geometry::Sub(c[2], c[0]), geometry::Sub(c[3], c[1]));
+    const double l = geometry::Length(area[q]);
+    normal[q] = l > 0 ? Vec3{area[q][0] / l, area[q][1] / l, area[q][2] / l} : Vec3{0, 0, 0};
+  }
+  std::sort(at.begin(), at.end());
+  std::vector<uint32_t> bad;
+  std::vector<Vec3> cands;
+  for (std::size_t i = 0; i < at.size();) {
+    std::size_t j = i;
+    while (j < at.size() && at[j].first == at[i].first) ++j;
+    Vec3 w{0, 0, 0}, p{0, 0, 0};
+    cands.clear();
+    for (std::size_t k = i; k < j; ++k)
+      for (int a = 0; a < 3; ++a) w[a] += area[at[k].second][a], p[a] += normal[at[k].second][a];
+    cands.push_back(w);
+    cands.push_back(p);
+    for (std::size_t k = i; k < j; ++k) {
+      const Vec3& nk = normal[at[k].second];
+      cands.push_back(nk);
+      for (std::size_t l = k + 1; l < j; ++l) {
+        const Vec3& nl = normal[at[l].second];
+        cands.push_back({nk[0] + nl[0], nk[1] + nl[1], nk[2] + nl[2]});
+      }
+    }
+    bool seen = false;
+    for (const Vec3& d : cands) {
+      const double l = geometry::Length(d);
+      if (!(l > 0)) continue;
+      bool all = true;
+      for (std::size_t k = i; k < j && all; ++k) all = geometry::Dot(d, normal[at[k].second]) >= tau * l;
+      if (all) {
+        seen = true;
+        break;
+      }
+    }
+    if (!seen) bad.push_back(at[i].first);
+    i = j;
+  }
+  return bad;
+}
+
+/** Removes kept cells until the kept boundary is a closed 2-manifold (and, with `visible`,
+ *  every boundary node is seen from outside: InvisibleNodes); returns how many. At each bad
+ *  node the kept cell with the fewest kept face neighbours goes. */
+std::size_t MakeManifold(const HexMesh& m, const std::vector<int64_t>& nb, std::vector<uint8_t>* keep,
+                         bool visible = false) {
   Incidence inc(m);
   std::size_t removed = 0;
   for (;;) {
-    std::vector<uint32_t> bad = NonManifoldNodes(m, KeptBoundary(nb, *keep));
+    const std::vector<uint32_t> bfaces = KeptBoundary(nb, *keep);
+    std::vector<uint32_t> bad = NonManifoldNodes(m, bfaces);
+    if (visible && bad.empty()) bad = InvisibleNodes(m, bfaces, kVisibleCos);
     if (bad.empty()) return removed;
     std::vector<uint32_t> drop;
     for (uint32_t v : bad) {
@@ -324,7 +391,17 @@ CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geomet
   }
   r.inside_cells = static_cast<std::size_t>(std::count(keep.begin(), keep.end(), 1));
   r.removed_for_margin = ApplyMargin(grid, size, options.margin, bvh, &keep);
-  r.removed_for_manifold = MakeManifold(grid, FaceNeighbors(grid), &keep);
+  const std::vector<int64_t> nb = FaceNeighbors(grid);
+  r.removed_for_manifold = MakeManifold(grid, nb, &keep);
+  if (options.visible_normals) {
+    r.removed_for_visibility = MakeManifold(grid, nb, &keep, true);
+    if (r.removed_for_visibility > 0)
+      r.warnings.push_back({"core_visibility_cleanup",
+                            std::to_string(r.removed_for_visibility) + " of " +
+                                std::to_string(r.inside_cells) +
+                                " inside cells removed so that every core boundary node can grow "
+                                "a buffer hex without folding"});
+  }
   if (r.removed_for_manifold > 0)
     r.warnings.push_back({"core_manifold_cleanup",
                           std::to_string(r.removed_for_manifold) + " of " +
@@ -333,7 +410,11 @@ CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geomet
   r.mesh = KeptMesh(grid, keep);
   if (r.mesh.HexCount() == 0) {
     r.status = Status::kEmptyInput;
-    r.message = r.inside_cells > 0
+    r.message = r.removed_for_visibility > 0
+                    ? "every inside grid cell was removed so that a buffer layer can grow out of "
+                      "the core: the solid is at most one cell thick everywhere (lower --size or "
+                      "raise --max-level)"
+                : r.inside_cells > 0
                     ? "every inside grid cell lies closer to the surface than --core-margin "
                       "allows: the grid is too coarse for this model (lower --size or raise "
                       "--max-level)"

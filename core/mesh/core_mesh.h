@@ -22,6 +22,10 @@ struct CoreOptions {
   /// (../shared/reference/matching-and-quality.md: under about 0.3 of a cell the layer
   /// cannot keep the condition number under 2). 0 keeps every inside cell.
   double margin = 0;
+  /// Also remove cells until every boundary node is seen from outside (one direction within
+  /// 87 degrees of every boundary quad's outward normal at it), so a buffer layer can grow
+  /// without folding. Set when a matching stage follows.
+  bool visible_normals = false;
 };
 
 struct CoreResult {
@@ -31,6 +35,7 @@ struct CoreResult {
   std::size_t inside_cells = 0;          ///< cells with 8 corners and centroid inside
   std::size_t removed_for_margin = 0;    ///< inside cells closer to the surface than the margin
   std::size_t removed_for_manifold = 0;  ///< cells removed to make the boundary manifold
+  std::size_t removed_for_visibility = 0;  ///< then removed for visible_normals
   std::vector<Warning> warnings;
 };
 

@@ -33,6 +33,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kKeepSj = 0.5;
 /** Untangling moves keep every hex at or above the smaller of its current SJ and this. */
 constexpr double kUntangleKeepSj = 0.2;
+/** The staged fit pulls back the outer nodes of elements at or below this scaled Jacobian
+ *  (inverted, or degenerate: a CV hex flattened to SJ 2e-15 counts as one). */
+constexpr double kFoldSj = 1e-3;
 /** Internal kind of a curve node released to the whole surface (output as kSurface). */
 constexpr uint8_t kAnySurface = 4;
 
@@ -50,6 +53,12 @@ struct Work {
   std::vector<double> sj;              ///< #H current scaled Jacobian (RateHex)
   std::vector<float> cond;             ///< #H current condition (RateHex)
   std::vector<uint8_t> moved;          ///< #N, node moved at least once
+  /// Staged fit: 1 for a constrained node not yet on its target (it was pulled back off the
+  /// STL so that no element is inverted); target and target_cpos hold where it goes.
+  std::vector<uint8_t> pending;
+  std::vector<double> target;          ///< #3N, valid where pending
+  std::vector<CurvePos> target_cpos;   ///< #N, valid for pending curve nodes
+  double coincident_tol = 0;           ///< nodes closer than this coincide (1e-9 x the mesh's diagonal)
   Projector* proj = nullptr;
   ImproveStats* stats = nullptr;
 };
@@ -573,6 +582,226 @@ void MarkRing(const Work& w, uint32_t v, std::vector<uint8_t>* mark) {
   });
 }
 
+/** True for a node the staged fit has not yet put on its target. */
+bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
+
+/** Rates the hexes around v again (after its position changed outside Commit). */
+void Rerate(Work& w, uint32_t v) {
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
+    w.sj[h] = r.sj;
+    w.cond[h] = static_cast<float>(r.cond);
+  });
+}
+
+/** Staged fit, step 1 (matching-and-quality.md sections 1 and 7.8: CINO-C moves nodes to
+ * their targets in fractions with an SJ back-off, HO-C keeps the last valid state): every
+ * outer node of a buffer hex (local corners 4-7 over inner corners 0-3) that belongs to an
+ * inverted or degenerate element (SJ <= kFoldSj) is pulled back off the STL to depth x the
+ * local edge length above its core node, along the direction that best sees the core quads
+ * under it (the area-weighted or plain mean of their outward normals, or one of them: the
+ * largest smallest cosine). Repeated while such an element still has an outer node on the
+ * STL. Returns the
+ * number of nodes pulled back; their targets are kept in w.target / w.target_cpos. */
+std::size_t RetractFolded(Work& w, double depth) {
+  const HexMesh& m = *w.m;
+  const std::size_t n = w.kind.size();
+  if (m.origin.size() != m.HexCount()) return 0;
+  std::vector<uint32_t> inner(n, UINT32_MAX);
+  for (std::size_t h = 0; h < m.HexCount(); ++h) {
+    if (m.origin[h] != static_cast<uint8_t>(HexOrigin::kBuffer)) continue;
+    for (int k = 0; k < 4; ++k) {
+      const uint32_t o = m.hexes[8 * h + 4 + k];
+      if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree)) inner[o] = m.hexes[8 * h + k];
+    }
+  }
+  w.pending.assign(n, 0);
+  w.target.assign(3 * n, 0);
+  w.target_cpos.assign(n, CurvePos{});
+  std::size_t retracted = 0;
+  std::vector<uint32_t> todo;
+  for (int pass = 0; pass < 64; ++pass) {
+    todo.clear();
+    for (uint32_t h = 0; h < m.HexCount(); ++h) {
+      if (w.sj[h] > kFoldSj) continue;
+      for (int i = 0; i < 8; ++i) {
+        const uint32_t u = m.hexes[8 * h + i];
+        if (inner[u] != UINT32_MAX && !w.pending[u]) todo.push_back(u);
+      }
+    }
+    if (todo.empty()) break;
+    std::sort(todo.begin(), todo.end());
+    todo.erase(std::unique(todo.begin(), todo.end()), todo.end());
+    for (uint32_t u : todo) {
+      // The core quads under u: the bottom faces of the buffer hexes at u.
+      std::vector<Vec3> normals;
+      Vec3 weighted{0, 0, 0}, plain{0, 0, 0};
+      double edge_sum = 0;
+      int edges = 0;
+      ForHexes(w, u, [&](uint32_t h) {
+        const int k = LocalIndex(w, h, u);
+        if (m.origin[h] != static_cast<uint8_t>(HexOrigin::kBuffer) || k < 4) return;
+        const HexPoints p = Gather(w, h, UINT32_MAX, {});
+        const Vec3 nq = Cross(Sub(p[2], p[0]), Sub(p[3], p[1]));
+        const double a = Length(nq);
+        if (!(a > 0)) return;
+        weighted = Add(weighted, nq);
+        normals.push_back(Scale(nq, 1.0 / a));
+        plain = Add(plain, normals.back());
+        const int c = k - 4;
+        edge_sum += Length(Sub(p[(c + 1) % 4], p[c])) + Length(Sub(p[(c + 3) % 4], p[c]));
+        edges += 2;
+      });
+      if (normals.empty() || edges == 0) continue;
+      std::vector<Vec3> cands = {weighted, plain};
+      cands.insert(cands.end(), normals.begin(), normals.end());
+      Vec3 best{0, 0, 0};
+      double best_cos = -kInf;
+      for (const Vec3& d : cands) {
+        const double l = Length(d);
+        if (!(l > 0)) continue;
+        double cmin = kInf;
+        for (const Vec3& nq : normals) cmin = std::min(cmin, Dot(d, nq) / l);
+        if (cmin > best_cos) best_cos = cmin, best = Scale(d, 1.0 / l);
+      }
+      if (!(best_cos > -kInf)) continue;
+      for (int a = 0; a < 3; ++a) w.target[3 * u + a] = w.pos[3 * u + a];
+      w.target_cpos[u] = w.cpos[u];
+      w.pending[u] = 1;
+      ++retracted;
+      const Vec3 x = Add(NodePos(w, inner[u]), Scale(best, depth * edge_sum / edges));
+      for (int a = 0; a < 3; ++a) w.pos[3 * u + a] = x[a];
+    }
+    for (uint32_t u : todo) Rerate(w, u);
+  }
+  return retracted;
+}
+
+/** Staged fit, step 2: each pending node tries its target, then 1/2, 1/4, ... 1/64 of the
+ * way there; the first trial that leaves every hex around it with SJ > 0 and SJ >=
+ * min(its current SJ, floor) is taken. Returns the number of nodes moved. */
+std::size_t FitSweep(Work& w, double floor) {
+  std::size_t moved = 0;
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    if (!Pending(w, v)) continue;
+    const Vec3 x = NodePos(w, v);
+    const Vec3 t{w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]};
+    const Vec3 d = Sub(t, x);
+    // Within 1e-6 of the diagonal of the target (halvings converge there, never onto it):
+    // the last step only has to keep the elements positive.
+    const bool last = Length(d) < 1e3 * w.coincident_tol;
+    double f = 1;
+    for (int k = 0; k <= (last ? 0 : 6); ++k, f *= 0.5) {
+      const Vec3 y = k == 0 ? t : Add(x, Scale(d, f));
+      bool ok = true;
+      ForHexes(w, v, [&](uint32_t h) {
+        if (!ok) return;
+        const double q = RateHex(Gather(w, h, v, y), 0, true, false).sj;
+        ok = q > 0 && (last || q >= std::min(w.sj[h], floor));
+      });
+      if (!ok) continue;
+      for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
+      if (k == 0) {
+        w.pending[v] = 0;
+        w.cpos[v] = w.target_cpos[v];
+      }
+      if (!w.moved[v]) ++w.stats->nodes_moved;
+      w.moved[v] = 1;
+      Rerate(w, v);
+      ++moved;
+      ++w.stats->moves;
+      break;
+    }
+  }
+  return moved;
+}
+
+/** Staged fit, step 3: the free nodes within two rings of a pending node are optimised
+ * (OptimiseNode: worst-SJ ascent and the kappa Newton step, monotone), which opens the
+ * thin layer under the pending nodes. Returns the number of nodes moved. */
+std::size_t FitRelax(Work& w, double sj_target) {
+  const std::size_t n = w.kind.size();
+  std::vector<uint8_t> ring(n, 0), ring2(n, 0);
+  for (uint32_t v = 0; v < n; ++v)
+    if (Pending(w, v)) MarkRing(w, v, &ring);
+  for (uint32_t v = 0; v < n; ++v)
+    if (ring[v]) MarkRing(w, v, &ring2);
+  std::size_t moved = 0;
+  for (uint32_t v = 0; v < n; ++v)
+    if (ring2[v] && w.kind[v] == static_cast<uint8_t>(NodeKind::kFree) && OptimiseNode(w, v, sj_target))
+      ++moved;
+  return moved;
+}
+
+/** Pairs of constrained nodes closer than tol (sorted by x, then a window scan). */
+std::vector<std::pair<uint32_t, uint32_t>> CoincidentPairs(const Work& w, double tol) {
+  std::vector<uint32_t> ids;
+  for (uint32_t v = 0; v < w.kind.size(); ++v)
+    if (w.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) ids.push_back(v);
+  std::sort(ids.begin(), ids.end(), [&](uint32_t a, uint32_t b) {
+    return w.pos[3 * a] != w.pos[3 * b] ? w.pos[3 * a] < w.pos[3 * b] : a < b;
+  });
+  std::vector<std::pair<uint32_t, uint32_t>> out;
+  for (std::size_t i = 0; i < ids.size(); ++i)
+    for (std::size_t j = i + 1; j < ids.size() && w.pos[3 * ids[j]] - w.pos[3 * ids[i]] < tol; ++j)
+      if (Length(Sub(NodePos(w, ids[i]), NodePos(w, ids[j]))) < tol)
+        out.push_back({std::min(ids[i], ids[j]), std::max(ids[i], ids[j])});
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+/** Two boundary nodes on one point (several core nodes projected onto the same corner of a
+ * patch) make the boundary touch itself. One of each pair (a surface or curve node, the
+ * later one first) moves towards the mean of its boundary neighbours, in halvings, under
+ * the staged fit's rule (every hex around keeps SJ > 0 and >= min(its SJ, floor)), until
+ * it is clear of the other. Returns the pairs still coincident. */
+std::size_t SeparateCoincident(Work& w, double tol, double floor) {
+  std::size_t left = 0;
+  for (const auto& [a, b] : CoincidentPairs(w, tol)) {
+    bool done = false;
+    for (uint32_t v : {b, a}) {
+      if (done || Pending(w, v) || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner)) continue;
+      const uint32_t other = v == a ? b : a;
+      Vec3 basis[3];
+      const int k = MoveBasis(w, v, basis);
+      if (k == 0) continue;
+      Vec3 mean{0, 0, 0};
+      int count = 0;
+      for (uint32_t u : Neighbours(w, v))
+        if (w.kind[u] != static_cast<uint8_t>(NodeKind::kFree)) mean = Add(mean, NodePos(w, u)), ++count;
+      if (count == 0) continue;
+      const Vec3 x = NodePos(w, v);
+      const Vec3 d = Tangential(Sub(Scale(mean, 1.0 / count), x), basis, k);
+      if (!(Length(d) > 0)) continue;
+      done = LineSearch(w, v, Scale(d, 0.5), 8, [&](const Trial& t) {
+        if (Length(Sub(t.x, NodePos(w, other))) < 10 * tol) return false;
+        bool ok = true;
+        ForHexes(w, v, [&](uint32_t h) {
+          const double q = RateHex(Gather(w, h, v, t.x), 0, true, false).sj;
+          ok = ok && q > 0 && q >= std::min(w.sj[h], floor);
+        });
+        return ok;
+      });
+    }
+    left += !done;
+  }
+  return left;
+}
+
+/** The staged fit's loop: sweeps of FitSweep and FitRelax until every pending node is on
+ * its target or neither moves a node. */
+void FitLoop(Work& w, const ImproveOptions& o) {
+  for (int round = 0; round < o.fit_rounds; ++round) {
+    const std::size_t fitted = FitSweep(w, o.fit_floor);
+    w.stats->fit_moves += fitted;
+    ++w.stats->sweeps;
+    if (std::find(w.pending.begin(), w.pending.end(), 1) == w.pending.end()) return;
+    const std::size_t relaxed = FitRelax(w, o.sj_target);
+    w.stats->optimisation_moves += relaxed;
+    if (fitted == 0 && relaxed == 0) return;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -664,7 +893,7 @@ bool Untangle(Work& w, const ImproveOptions& o, const FractionFn& progress) {
     std::fill(next.begin(), next.end(), 0);
     std::size_t moves = 0;
     for (uint32_t v = 0; v < n; ++v)
-      if (near[v] && active[v] && UntangleNode(w, v)) {
+      if (near[v] && active[v] && !Pending(w, v) && UntangleNode(w, v)) {
         ++moves;
         MarkRing(w, v, &next);
       }
@@ -687,7 +916,7 @@ bool ActiveSweeps(Work& w, const ImproveOptions& o, int sweeps, Step&& step,
     std::fill(next.begin(), next.end(), 0);
     std::size_t moves = 0;
     for (uint32_t v = 0; v < n; ++v) {
-      if (!active[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner)) continue;
+      if (!active[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner) || Pending(w, v)) continue;
       if (!NeedsWork(w, v, o) || !step(v)) continue;
       ++moves;
       MarkRing(w, v, &next);
@@ -712,6 +941,16 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
     r->constraints.kind[v] = static_cast<uint8_t>(NodeKind::kSurface);
     r->constraints.id[v] = w.proj->PatchAt(NodePos(w, v));
   }
+  r->stats.off_target_nodes = 0;
+  r->stats.max_off_target = r->stats.max_off_target_rel = 0;
+  for (uint32_t v = 0; v < w.pending.size(); ++v) {
+    if (!w.pending[v]) continue;
+    ++r->stats.off_target_nodes;
+    const double gap = Length(Sub(NodePos(w, v), {w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]}));
+    const double l = NodeScale(w, v, Neighbours(w, v));
+    r->stats.max_off_target = std::max(r->stats.max_off_target, gap);
+    if (l > 0) r->stats.max_off_target_rel = std::max(r->stats.max_off_target_rel, gap / l);
+  }
   r->stats.inverted_after = 0;
   r->stats.min_sj_after = w.sj.empty() ? 0 : kInf;
   for (double q : w.sj) {
@@ -729,6 +968,19 @@ void AddWarnings(ImproveResult* r) {
                                std::to_string(st.released_curves) +
                                " feature curves sit on CL edges too acute for a hex "
                                "(sin(theta) < 0.3); they slide on the surface instead"});
+  if (st.off_target_nodes > 0)
+    r->warnings.push_back({"fit_incomplete",
+                           std::to_string(st.off_target_nodes) + " of the " +
+                               std::to_string(st.fit_retracted) +
+                               " boundary nodes pulled back off the STL to undo folded elements "
+                               "could not reach it again without inverting an element; the "
+                               "largest gap is " + std::to_string(st.max_off_target) + " (" +
+                               std::to_string(st.max_off_target_rel) + " of the local edge length)"});
+  if (st.coincident_after > 0)
+    r->warnings.push_back({"coincident_nodes",
+                           std::to_string(st.coincident_after) + " pairs of boundary nodes (of " +
+                               std::to_string(st.coincident_before) +
+                               ") still sit on one point: the boundary touches itself there"});
   if (st.inverted_after > 0)
     r->warnings.push_back({"untangle_failed", std::to_string(st.inverted_after) +
                                                   " elements are still inverted after untangling"});
@@ -736,7 +988,16 @@ void AddWarnings(ImproveResult* r) {
 
 /** The three phases on a prepared Work; false when cancelled. */
 bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
+  if (o.staged_fit && o.fit_first) {
+    w.stats->fit_retracted = RetractFolded(w, o.fit_depth);
+    FitLoop(w, o);
+  }
   if (!Untangle(w, o, progress)) return false;
+  // What untangling on the constraints could not undo: pulled off the STL, then back.
+  if (o.staged_fit && std::any_of(w.sj.begin(), w.sj.end(), [](double q) { return q <= kFoldSj; })) {
+    w.stats->fit_retracted = RetractFolded(w, o.fit_depth);
+    FitLoop(w, o);
+  }
   ImproveStats& st = *w.stats;
   if (!ActiveSweeps(w, o, o.laplacian_sweeps, [&](uint32_t v) { return LaplaceNode(w, v); },
                     &st.laplacian_moves, progress, 0.3, 0.45))
@@ -744,6 +1005,11 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   if (!ActiveSweeps(w, o, o.iterations, [&](uint32_t v) { return OptimiseNode(w, v, o.sj_target); },
                     &st.optimisation_moves, progress, 0.45, 0.9))
     return false;
+  // The smoothing may have made room for nodes still short of the STL.
+  if (!w.pending.empty()) FitLoop(w, o);
+  w.stats->coincident_before = CoincidentPairs(w, w.coincident_tol).size();
+  w.stats->coincident_after = w.stats->coincident_before > 0
+                                  ? SeparateCoincident(w, w.coincident_tol, o.fit_floor) : 0;
   // The optimisation may have pushed a node into a fold it cannot see (it never accepts a
   // worse local minimum, so this only repeats the first untangling on what is left).
   return Untangle(w, o, nullptr);
@@ -773,6 +1039,13 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     w.moved.assign(m.NodeCount(), 0);
     w.proj = &proj;
     w.stats = &r.stats;
+    {
+      Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
+      for (std::size_t v = 0; v < m.NodeCount(); ++v)
+        for (int a = 0; a < 3; ++a)
+          lo[a] = std::min(lo[a], w.pos[3 * v + a]), hi[a] = std::max(hi[a], w.pos[3 * v + a]);
+      w.coincident_tol = m.NodeCount() > 0 ? 1e-9 * Length(Sub(hi, lo)) : 0;
+    }
     BuildIncidence(w);
     RateAll(w);
     for (double q : w.sj) if (q <= 0) ++r.stats.inverted_before;
@@ -827,6 +1100,7 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   b.three_on_curve_hexes = a.three_on_curve_hexes;
   b.topology_ops = a.topology_ops;
   b.split_hexes = a.split_hexes;
+  b.fit_first = a.fit_first;
   r2->warnings.insert(r2->warnings.begin(), r->warnings.begin(), r->warnings.end());
   r2->warnings.push_back(std::move(done));
   *r = std::move(*r2);
@@ -840,6 +1114,7 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
   if (p.status != Status::kOk || p.added_hexes == 0) return;
   ImproveOptions again = o;
   again.repair_topology = false;
+  again.fit_first = r->stats.fit_first;  // the order that gave the result being repaired
   ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
   const std::size_t split = p.added_hexes / 5;
   const bool better = r2.status == Status::kOk &&
@@ -904,6 +1179,23 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
                              const geometry::Bvh& bvh, const ImproveOptions& o,
                              const FractionFn& progress) {
   ImproveResult r = ImproveOnce(m, c, s, f, bvh, o, progress);
+  // Untangling first left inverted or degenerate elements: it moved core nodes, and the
+  // pulled-back nodes then had no direction that clears every quad under them. Start again
+  // with the fit first, on the core as it came, and keep the better of the two.
+  if (r.status == Status::kOk && o.staged_fit && !o.fit_first &&
+      (r.stats.inverted_after > 0 || r.stats.min_sj_after <= kFoldSj)) {
+    ImproveOptions first = o;
+    first.fit_first = true;
+    ImproveResult r2 = ImproveOnce(m, c, s, f, bvh, first, nullptr);
+    const bool better = r2.status == Status::kOk &&
+                        (r2.stats.inverted_after < r.stats.inverted_after ||
+                         (r2.stats.inverted_after == r.stats.inverted_after &&
+                          r2.stats.min_sj_after > r.stats.min_sj_after));
+    if (better) {
+      r2.stats.fit_first = true;
+      r = std::move(r2);
+    }
+  }
   if (r.status != Status::kOk || !o.repair_topology) return r;
   try {
     RepairTopology(s, f, bvh, o, &r);

@@ -57,6 +57,21 @@ struct ImproveOptions {
   /// Insertion at three-on-curve faces (SplitThreeOnCurve): how far the copies go towards
   /// the hex (and face) centre.
   double split_shrink = 0.4;
+  /// Staged fit (before untangling): the outer nodes of inverted buffer hexes are pulled
+  /// back to fit_depth x the local edge length above their core node, then move towards
+  /// their target on the STL in fractions (1, 1/2, ... 1/64), a trial taken only if every
+  /// hex around keeps SJ > 0 and SJ >= min(its SJ, fit_floor); the free nodes near them
+  /// are optimised between sweeps (at most fit_rounds). A node that cannot reach its
+  /// target without inverting an element stays off the STL (stats.off_target_nodes,
+  /// warning fit_incomplete): a valid mesh comes before an exact fit.
+  bool staged_fit = true;
+  double fit_depth = 0.1;
+  double fit_floor = 0.2;
+  int fit_rounds = 30;
+  /// The fit before untangling instead of after it. ImproveQuality runs untangling first
+  /// and, when inverted or degenerate elements remain, the whole stage again with this set,
+  /// keeping the better result (stats.fit_first).
+  bool fit_first = false;
 };
 
 struct ImproveStats {
@@ -75,6 +90,14 @@ struct ImproveStats {
   std::size_t split_hexes = 0;      ///< three-on-curve hexes split by the kept insertion
   std::size_t pillow_hexes = 0;     ///< hexes the kept pillow added
   double min_sj_before = 0, min_sj_after = 0;
+  std::size_t fit_retracted = 0;     ///< outer nodes the staged fit pulled back off the STL
+  std::size_t fit_moves = 0;         ///< accepted fit moves (towards the targets)
+  std::size_t off_target_nodes = 0;  ///< of the pulled-back nodes, still off their target
+  double max_off_target = 0;         ///< largest distance of one of them to its target
+  double max_off_target_rel = 0;     ///< ... relative to the local edge length
+  bool fit_first = false;            ///< the result is the fit-first run (ImproveOptions::fit_first)
+  std::size_t coincident_before = 0;  ///< pairs of boundary nodes on one point (1e-9 x diagonal)
+  std::size_t coincident_after = 0;   ///< ... still, after they were moved apart
 };
 
 struct ImproveResult {

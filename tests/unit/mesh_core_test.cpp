@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 #include <random>
 
@@ -9,6 +10,7 @@
 #include "common/shapes.h"
 #include "common/surface_builder.h"
 #include "core/geometry/bvh.h"
+#include "core/geometry/vec3.h"
 #include "core/grid/grid.h"
 #include "core/grid/refine.h"
 #include "core/mesh/conforming.h"
@@ -157,6 +159,68 @@ TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
     total_removed += r.removed_for_manifold;
   }
   EXPECT_GT(total_removed, 0u) << "the random trials should exercise the cleanup";
+}
+
+/** Boundary nodes of m that no direction sees from outside: for none of 20,000 directions
+ * (a Fibonacci sphere, about 1.4 degrees apart) is the cosine with the outward normal of
+ * every boundary quad at the node at least 0.03. (The core's own test takes a few
+ * candidate directions at 0.05; a node it passes has a sample here within 0.0125 of that.) */
+std::size_t InvisibleBoundaryNodes(const HexMesh& m) {
+  const std::vector<uint32_t> q = mesh::BoundaryQuads(m);
+  std::map<uint32_t, std::vector<geometry::Vec3>> at;
+  auto P = [&](uint32_t v) { return geometry::Vec3{m.positions[3 * v], m.positions[3 * v + 1], m.positions[3 * v + 2]}; };
+  for (std::size_t i = 0; i < q.size(); i += 4) {
+    geometry::Vec3 n = geometry::Cross(geometry::Sub(P(q[i + 2]), P(q[i])), geometry::Sub(P(q[i + 3]), P(q[i + 1])));
+    const double l = geometry::Length(n);
+    for (double& x : n) x /= l;
+    for (int k = 0; k < 4; ++k) at[q[i + k]].push_back(n);
+  }
+  const int ns = 20000;
+  std::vector<geometry::Vec3> dirs(ns);
+  for (int i = 0; i < ns; ++i) {
+    const double z = 1 - (2.0 * i + 1) / ns, r = std::sqrt(1 - z * z), phi = i * 2.399963229728653;
+    dirs[i] = {r * std::cos(phi), r * std::sin(phi), z};
+  }
+  std::size_t bad = 0;
+  for (const auto& [v, normals] : at) {
+    bool seen = false;
+    for (const geometry::Vec3& d : dirs) {
+      bool all = true;
+      for (const geometry::Vec3& n : normals) all = all && geometry::Dot(d, n) >= 0.03;
+      if (all) { seen = true; break; }
+    }
+    bad += !seen;
+  }
+  return bad;
+}
+
+TEST(CoreMeshTest, VisibilityCleanupLeavesEveryBoundaryNodeSeenFromOutside) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> pos(0.0, 1.0), rad(0.1, 0.25);
+  std::size_t invisible_without = 0, removed = 0, cores = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    Surface s;
+    for (int k = 0; k < 8; ++k) testing::Append(&s, testing::Sphere({pos(rng), pos(rng), pos(rng)}, rad(rng)));
+    testing::FinishSurface(&s);
+    geometry::Bvh bvh(s);
+    grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.25), 1);
+    const mesh::CoreResult plain = mesh::ExtractCore(g, s, bvh);
+    ASSERT_EQ(plain.status, Status::kOk) << plain.message;
+    invisible_without += InvisibleBoundaryNodes(plain.mesh);
+    mesh::CoreOptions o;
+    o.visible_normals = true;
+    const mesh::CoreResult r = mesh::ExtractCore(g, s, bvh, o);
+    if (r.status == Status::kEmptyInput) continue;  // every cell went: nothing left to check
+    ASSERT_EQ(r.status, Status::kOk) << r.message;
+    ++cores;
+    removed += r.removed_for_visibility;
+    EXPECT_EQ(r.mesh.HexCount() + r.removed_for_visibility, plain.mesh.HexCount());
+    ExpectClosedManifold(r.mesh);
+    EXPECT_EQ(InvisibleBoundaryNodes(r.mesh), 0u) << "trial " << trial;
+  }
+  EXPECT_GT(invisible_without, 0u) << "the trials should have nodes the cleanup must fix";
+  EXPECT_GT(removed, 0u);
+  EXPECT_GE(cores, 4u);
 }
 
 TEST(CoreMeshTest, CancelStopsTheStage) {

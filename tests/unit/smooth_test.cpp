@@ -16,6 +16,9 @@
 #include "core/features/features.h"
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
+#include "core/grid/grid.h"
+#include "core/match/match.h"
+#include "core/mesh/core_mesh.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
 #include "core/smooth/projection.h"
@@ -632,6 +635,86 @@ TEST(Smooth, UntanglingNeverAddsAnInvertedElement) {
       }
     }
   EXPECT_GE(folded_cases, 8u);
+}
+
+/** A matched box (uniform grid, core, one buffer hex per core boundary quad) whose buffer
+ * layer is folded on purpose: every third outer node on the top face is moved along the
+ * face by 1.6 cells, so the buffer hexes around it invert. */
+struct FoldedBox {
+  Model md;
+  HexMesh mesh;
+  mesh::NodeConstraints constraints;
+  std::size_t moved = 0;
+};
+
+FoldedBox MakeFoldedBox() {
+  FoldedBox fb;
+  Surface s = testing::Box({0.03, 0.05, 0.02}, {0.97, 0.91, 0.95});
+  testing::FinishSurface(&s);
+  fb.md = MakeModel(std::move(s));
+  const double h = 0.25 / 3;
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(fb.md.surface), 0.25), 1);
+  mesh::CoreResult cr = mesh::ExtractCore(g, fb.md.surface, *fb.md.bvh);
+  EXPECT_EQ(cr.status, Status::kOk) << cr.message;
+  match::MatchResult mr = match::MatchBoundary(cr.mesh, fb.md.surface, fb.md.features, *fb.md.bvh);
+  EXPECT_EQ(mr.status, Status::kOk) << mr.message;
+  fb.mesh = std::move(mr.mesh);
+  fb.constraints = std::move(mr.constraints);
+  std::size_t k = 0;
+  for (std::size_t v = 0; v < fb.mesh.NodeCount(); ++v) {
+    if (fb.constraints.kind[v] != uint8_t(NodeKind::kSurface)) continue;
+    double* p = &fb.mesh.positions[3 * v];
+    if (std::fabs(p[2] - 0.95) > 1e-9 || p[0] > 0.97 - 2 * h || k++ % 3 != 0) continue;
+    p[0] += 1.6 * h;
+    ++fb.moved;
+  }
+  return fb;
+}
+
+/** Constrained nodes farther than 1e-9 from the box surface. */
+std::size_t OffSurface(const HexMesh& m, const mesh::NodeConstraints& c, const Model& md) {
+  std::size_t n = 0;
+  for (std::size_t v = 0; v < m.NodeCount(); ++v) {
+    if (c.kind[v] == uint8_t(NodeKind::kFree)) continue;
+    const Vec3 p = {m.positions[3 * v], m.positions[3 * v + 1], m.positions[3 * v + 2]};
+    n += std::sqrt(md.bvh->Closest(p).distance2) > 1e-9;
+  }
+  return n;
+}
+
+TEST(Smooth, StagedFitLeavesNoInvertedElementAndCountsTheNodesOffTheSurface) {
+  const FoldedBox fb = MakeFoldedBox();
+  ASSERT_GT(fb.moved, 3u);
+  ImproveOptions o;
+  o.untangle_sweeps = 0;  // the fit alone
+  o.repair_topology = false;
+  auto run = [&](const ImproveOptions& opt) {
+    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
+  };
+  ImproveOptions off = o;
+  off.staged_fit = false;
+  const ImproveResult without = run(off);
+  ASSERT_EQ(without.status, Status::kOk) << without.message;
+  EXPECT_GT(Inverted(without.mesh), 0u) << "the folds are not real: the test shows nothing";
+  const ImproveResult r = run(o), again = run(o);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  std::printf("folded box: %zu hexes, %zu inverted before, fit pulled back %zu nodes, %zu left off "
+              "the surface (largest gap %.3f of an edge), min SJ %.3f\n",
+              r.mesh.HexCount(), r.stats.inverted_before, r.stats.fit_retracted,
+              r.stats.off_target_nodes, r.stats.max_off_target_rel, r.stats.min_sj_after);
+  EXPECT_GT(r.stats.inverted_before, 0u);
+  EXPECT_GT(r.stats.fit_retracted, 0u);
+  EXPECT_EQ(Inverted(r.mesh), 0u);
+  EXPECT_EQ(r.stats.inverted_after, 0u);
+  EXPECT_GT(quality::Summarize(r.mesh, nullptr).min_scaled_jacobian, 1e-3);
+  // What is off the surface is exactly what the stage says is off target, and warned about.
+  EXPECT_EQ(OffSurface(r.mesh, r.constraints, fb.md), r.stats.off_target_nodes);
+  EXPECT_LT(r.stats.off_target_nodes, r.stats.fit_retracted);
+  const bool warned = std::any_of(r.warnings.begin(), r.warnings.end(),
+                                  [](const Warning& w) { return w.code == "fit_incomplete"; });
+  EXPECT_EQ(warned, r.stats.off_target_nodes > 0);
+  ExpectConforming(r.mesh);
+  EXPECT_EQ(r.mesh.positions, again.mesh.positions);
 }
 
 TEST(WorstElements, LowestFirstWithPlace) {
