@@ -154,6 +154,14 @@ bool StageAvailable(std::string stage_name) {
          pipeline::StageAvailable(stage);
 }
 
+/** As StageAvailable, with the options of session id (experimental-stages). */
+bool SessionStageAvailable(int id, std::string stage_name) {
+  Pipeline* p = Find(id);
+  Stage stage;
+  return p && pipeline::ParseStage(stage_name, &stage) &&
+         pipeline::StageAvailable(stage, p->Options());
+}
+
 bool StageDone(int id, std::string stage_name) {
   Pipeline* p = Find(id);
   Stage stage;
@@ -273,6 +281,7 @@ EMSCRIPTEN_BINDINGS(hexmesh) {
   function("_runTo", &RunTo);
   function("_stageAvailable", &StageAvailable);
   function("_stageDone", &StageDone);
+  function("_sessionStageAvailable", &SessionStageAvailable);
   function("_surface", &SurfaceOf);
   function("_features", &FeaturesOf);
   function("_mesh", &MeshOf);

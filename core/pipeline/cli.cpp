@@ -144,7 +144,7 @@ int WriteGridDump(const CliArgs& c, const Pipeline& p, const CliIo& io) {
 /** Writes the requested outputs of a successful run; exit status. */
 int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
   // A stage this build lacks falls back to the last one done (the pipeline's warning says so).
-  Stage out = StageAvailable(c.stage) ? c.stage : p.LastDone();
+  Stage out = StageAvailable(c.stage, c.options) ? c.stage : p.LastDone();
   io::MeshFormat f;
   io::FormatFromPath(c.output, &f);
   std::string error;

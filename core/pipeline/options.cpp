@@ -29,6 +29,7 @@ const std::vector<Field>& Fields() {
       {"max-triangles", &MeshOptions::max_triangles, nullptr, 1, 2e9},
       {"smooth-iterations", nullptr, &MeshOptions::smooth_iterations, 0, 1000},
       {"core-margin", &MeshOptions::core_margin, nullptr, 0, 1},
+      {"experimental-stages", nullptr, &MeshOptions::experimental_stages, 0, 1},
   };
   return f;
 }
@@ -81,6 +82,8 @@ const std::vector<OptionInfo>& OptionTable() {
        "quality stage: smoothing sweeps", "final"},
       {"core-margin", "coreMargin", "number",
        "before matching, core cells closer to the surface than this fraction of their size are removed", "matched"},
+      {"experimental-stages", "experimentalStages", "integer",
+       "1: also run the experimental matched and final stages (see the README); 0: end at the core", "core"},
       {"sizing", "sizing", "json",
        "sizing field (JSON; the CLI takes --sizing FILE.json)", "field"},
   };

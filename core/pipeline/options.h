@@ -21,6 +21,9 @@ struct MeshOptions {
   double max_triangles = 20'000'000;///< STL triangle limit
   int smooth_iterations = 20;       ///< quality stage: smoothing sweeps
   double core_margin = 0.3;         ///< core stage: cells nearer the surface than this x their size go
+  /// 1: run the matched and final stages, which are experimental (they are off by default:
+  /// they do not yet meet the issues' targets; see the README). 0: runs end at the core.
+  int experimental_stages = 0;
   std::string sizing;               ///< sizing field as JSON text (CLI: --sizing FILE.json)
 };
 

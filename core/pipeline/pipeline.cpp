@@ -38,7 +38,8 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
       a.min_layers != b.min_layers || a.alpha != b.alpha || a.max_cells != b.max_cells ||
       a.sizing != b.sizing)
     return static_cast<int>(Stage::kGrid);
-  if (a.core_margin != b.core_margin) return static_cast<int>(Stage::kCore);
+  if (a.core_margin != b.core_margin || a.experimental_stages != b.experimental_stages)
+    return static_cast<int>(Stage::kCore);
   if (a.smooth_iterations != b.smooth_iterations) return static_cast<int>(Stage::kFinal);
   return kStageCount;
 }
@@ -98,14 +99,12 @@ bool ParseStage(const std::string& name, Stage* out) {
   return false;
 }
 
-bool StageAvailable(Stage s) {
-  // Runs end at the core stage in this build. The matching stage (core/match) exists and
-  // is unit-tested, but on the adaptive cores it still leaves folded buffer hexes (u_block:
-  // 1,553 inverted elements at the defaults, joint: 381) and misses the distance target on
-  // joint; the quality stage (core/smooth) never adds an inverted element but leaves some
-  // (fandisk 131 -> 41, u_block 1,553 -> 1,068). Neither is enabled until they give valid
-  // meshes; see the README.
-  return s <= Stage::kCore;
+bool StageAvailable(Stage s, const MeshOptions& o) {
+  // Runs end at the core stage unless experimental_stages is set. The matching stage
+  // (core/match) and the quality stage (core/smooth) run on every public model with no
+  // inverted element left (the staged fit), but they do not yet meet the issues' targets
+  // (boundary distance, minimum scaled Jacobian at feature curves, speed); see the README.
+  return s <= Stage::kCore || o.experimental_stages != 0;
 }
 
 Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
@@ -334,7 +333,8 @@ Status RunCore(State& s, const ProgressFn& progress) {
   // The margin makes room for the matching stage's buffer layer. Where the core is the
   // output (this build has no matching stage) it would only erode the mesh: joint at the
   // defaults loses 36% of its volume with the 0.3 margin against 19% without.
-  co.margin = StageAvailable(Stage::kMatched) ? s.options.core_margin : 0.0;
+  co.margin = StageAvailable(Stage::kMatched, s.options) ? s.options.core_margin : 0.0;
+  co.visible_normals = StageAvailable(Stage::kMatched, s.options);
   mesh::CoreResult cr = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
                                           StageSpan(progress, Stage::kCore, 0, 1));
   if (cr.status != Status::kOk) {
@@ -350,7 +350,8 @@ Status RunCore(State& s, const ProgressFn& progress) {
     }
     return cr.status;
   }
-  s.core_info = {cr.inside_cells, cr.removed_for_margin, cr.removed_for_manifold};
+  s.core_info = {cr.inside_cells, cr.removed_for_margin, cr.removed_for_manifold,
+                 cr.removed_for_visibility};
   // What the core lost of the solid (mesh_stats.h): pieces and volume, warned when fragmented.
   mesh::CoreStats cs = mesh::MeasureCore(cr.mesh, s.surface, s.stats.volume);
   s.core_info.pieces = cs.pieces;
@@ -451,7 +452,7 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
   }
   for (int i = 0; i <= static_cast<int>(last) && s.status == Status::kOk; ++i) {
     Stage st = static_cast<Stage>(i);
-    if (s.done[i] || !StageAvailable(st)) continue;
+    if (s.done[i] || !StageAvailable(st, s.options)) continue;
     Invalidate(s, i);
     if (progress && !progress(st, 0)) {
       s.status = Status::kCancelled;
@@ -469,12 +470,21 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
   }
   if (s.status == Status::kCancelled && s.message.empty()) s.message = "cancelled";
   Collect(s);
-  if (s.status == Status::kOk && !StageAvailable(last)) {
+  if (s.status == Status::kOk && !StageAvailable(last, s.options)) {
     s.all_warnings.push_back(
         {"stage_not_implemented", std::string("stage '") + StageName(last) +
                                       "' is not implemented in this build; results end at '" +
-                                      StageName(LastDone()) + "'"});
+                                      StageName(LastDone()) +
+                                      "' (experimental-stages 1 runs the experimental matched "
+                                      "and final stages)"});
   }
+  if (s.status == Status::kOk && s.options.experimental_stages && s.done[static_cast<int>(Stage::kMatched)])
+    s.all_warnings.push_back(
+        {"experimental_stages",
+         "the matched and final stages are experimental: their meshes have no inverted element "
+         "on the public models, but boundary nodes the staged fit could not bring back stay off "
+         "the STL (final.off_target_nodes), elements at feature curves can be poor (scaled "
+         "Jacobian below 0.1), and the quality stage is slow; see the README"});
   return s.status;
 }
 

@@ -25,7 +25,7 @@ const char* StageName(Stage s);
 /// Parses a stage name; false when unknown.
 bool ParseStage(const std::string& name, Stage* out);
 /// Whether this build of the core implements the stage.
-bool StageAvailable(Stage s);
+bool StageAvailable(Stage s, const MeshOptions& o = {});
 
 /// Called with (stage, fraction in [0, 1]); return false to cancel the run.
 using ProgressFn = std::function<bool(Stage, double)>;

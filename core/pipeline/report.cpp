@@ -111,6 +111,14 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("topology_ops").Int(f.topology_ops);
   w.Key("split_hexes").Int(f.split_hexes);
   w.Key("pillow_hexes").Int(f.pillow_hexes);
+  w.Key("fit_retracted").Int(f.fit_retracted);
+  w.Key("fit_moves").Int(f.fit_moves);
+  w.Key("off_target_nodes").Int(f.off_target_nodes);
+  w.Key("max_off_target").Number(f.max_off_target);
+  w.Key("max_off_target_rel").Number(f.max_off_target_rel);
+  w.Key("fit_first").Bool(f.fit_first);
+  w.Key("coincident_before").Int(f.coincident_before);
+  w.Key("coincident_after").Int(f.coincident_after);
   w.EndObject();
 }
 
@@ -183,6 +191,7 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     w.Key("inside_cells").Int(s.core_info.inside_cells);
     w.Key("removed_for_margin").Int(s.core_info.removed_for_margin);
     w.Key("removed_for_manifold").Int(s.core_info.removed_for_manifold);
+    w.Key("removed_for_visibility").Int(s.core_info.removed_for_visibility);
     w.Key("pieces").Int(s.core_info.pieces);
     w.Key("bodies").Int(s.core_info.bodies);
     w.Key("volume_fraction").Number(s.core_info.volume_fraction);
@@ -223,7 +232,7 @@ void WriteStages(JsonWriter& w, const Pipeline::State& s) {
   w.EndArray();
   w.Key("stages_available").BeginObject();
   for (int i = 0; i < kStageCount; ++i)
-    w.Key(StageName(static_cast<Stage>(i))).Bool(StageAvailable(static_cast<Stage>(i)));
+    w.Key(StageName(static_cast<Stage>(i))).Bool(StageAvailable(static_cast<Stage>(i), s.options));
   w.EndObject();
 }
 
@@ -232,7 +241,7 @@ void WriteOptions(JsonWriter& w, const Pipeline::State& s) {
   w.Key("unused_options").BeginArray();
   for (const OptionInfo& o : OptionTable()) {
     Stage st;
-    if (ParseStage(o.used_by, &st) && !StageAvailable(st)) w.String(o.name);
+    if (ParseStage(o.used_by, &st) && !StageAvailable(st, s.options)) w.String(o.name);
   }
   w.EndArray();
 }

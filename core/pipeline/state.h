@@ -41,6 +41,7 @@ struct CoreInfo {
   std::size_t inside_cells = 0;
   std::size_t removed_for_margin = 0;
   std::size_t removed_for_manifold = 0;
+  std::size_t removed_for_visibility = 0;  ///< CoreOptions::visible_normals (matching follows)
   std::size_t pieces = 0;        ///< face-connected components of the core mesh
   std::size_t bodies = 0;        ///< bodies of the input surface (mesh::BodyCount)
   double volume_fraction = 0;    ///< core hex volume / the solid's volume

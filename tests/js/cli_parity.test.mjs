@@ -99,6 +99,28 @@ test('WASM and native CLI agree on every public model', async (t) => {
   fs.rmSync(dir, { recursive: true, force: true });
 });
 
+// The experimental matched and final stages (--experimental-stages 1) on blobby, where the
+// quality stage runs the staged fit (nodes pulled back off the STL and brought back): same
+// report, byte-identical final mesh, no inverted element.
+test('WASM and native CLI agree on the experimental matched and final stages', async () => {
+  checkBuilds();
+  const dir = tempDir('hexmesh-experimental-');
+  const { native, wasm, outs } = await runBoth(path.join(PUBLIC_DIR, 'blobby.stl'), dir,
+                                               ['--experimental-stages', '1']);
+  assert.equal(native.code, 0, `native CLI failed:\n${native.stderr}`);
+  assert.equal(wasm.code, 0, `WASM CLI failed:\n${wasm.stderr}`);
+  const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
+  const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
+  assert.equal(rn.output_stage, 'final');
+  assert.ok(rn.final && rn.final.fit_retracted > 0, 'the staged fit ran');
+  assert.equal(rn.quality.inverted, 0);
+  assert.ok(rn.warnings.some((w) => w.code === 'experimental_stages'));
+  assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
+  assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
+            'mesh files are byte-identical');
+  fs.rmSync(dir, { recursive: true, force: true });
+});
+
 test('WASM and native CLI agree on every bad file (message and exit code)', async (t) => {
   checkBuilds();
   const dir = tempDir('hexmesh-bad-');

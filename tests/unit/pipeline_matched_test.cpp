@@ -5,6 +5,7 @@
 // closed 2-manifold boundary.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iterator>
@@ -17,6 +18,7 @@
 #include "core/geometry/vec3.h"
 #include "core/mesh/core_mesh.h"
 #include "core/pipeline/pipeline.h"
+#include "core/quality/hex_quality.h"
 
 namespace hex::pipeline {
 namespace {
@@ -125,12 +127,72 @@ void CheckModel(const std::string& name) {
   EXPECT_GE(FeatureFraction(s, edge_bvh, 1e-3 * diag), 0.95) << name << ": sharp edges off mesh edges";
 }
 
-// Disabled while the matched stage is not enabled in the pipeline (StageAvailable): with it
-// enabled, fandisk met every target here at the defaults (max-level 3) and joint missed two
-// (distance 0.028 against 0.0079, sharp length 0.936 against 0.95). Run them with
-// --gtest_also_run_disabled_tests after enabling the stage.
+// Disabled while the matched stage is experimental (off by default, MeshOptions::
+// experimental_stages): when these were written, fandisk met every target here at the
+// defaults (max-level 3) and joint missed two (distance 0.028 against 0.0079, sharp length
+// 0.936 against 0.95). Run them with --gtest_also_run_disabled_tests.
 TEST(PipelineMatched, DISABLED_FandiskMeetsTheJudgeTargets) { CheckModel("fandisk.stl"); }
 TEST(PipelineMatched, DISABLED_JointMeetsTheJudgeTargets) { CheckModel("joint.stl"); }
+
+std::vector<uint8_t> ReadModel(const std::string& name) {
+  std::ifstream in(std::string(HEXMESH_SHARED_DIR) + "/corpus/public/" + name, std::ios::binary);
+  EXPECT_TRUE(in) << name;
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+bool Warned(const Pipeline& p, const std::string& code) {
+  for (const Warning& w : p.Warnings())
+    if (w.code == code) return true;
+  return false;
+}
+
+// The experimental stages on a public model (sphere: its matched mesh has a folded buffer
+// hex at the defaults): off by default; with experimental-stages 1 the final mesh has no
+// inverted element, and the boundary nodes off the STL are exactly the ones the report says
+// the staged fit left off it.
+TEST(PipelineMatched, ExperimentalStagesGiveAFinalMeshWithNoInvertedElement) {
+  const std::vector<uint8_t> bytes = ReadModel("sphere.stl");
+  ASSERT_FALSE(bytes.empty());
+  Pipeline plain;
+  ASSERT_EQ(plain.Load(bytes.data(), bytes.size(), "sphere.stl"), Status::kOk) << plain.LastMessage();
+  ASSERT_EQ(plain.RunTo(Stage::kFinal), Status::kOk) << plain.LastMessage();
+  EXPECT_TRUE(plain.Done(Stage::kCore));
+  EXPECT_FALSE(plain.Done(Stage::kMatched));
+  EXPECT_TRUE(Warned(plain, "stage_not_implemented"));
+  EXPECT_FALSE(Warned(plain, "experimental_stages"));
+
+  Pipeline p;
+  MeshOptions o;
+  o.experimental_stages = 1;
+  std::string error;
+  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
+  ASSERT_EQ(p.Load(bytes.data(), bytes.size(), "sphere.stl"), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  ASSERT_TRUE(p.Done(Stage::kFinal));
+  EXPECT_TRUE(Warned(p, "experimental_stages"));
+  EXPECT_FALSE(Warned(p, "stage_not_implemented"));
+  const std::string report = p.ReportJson();
+  EXPECT_NE(report.find("\"final\""), std::string::npos);
+  EXPECT_NE(report.find("\"removed_for_visibility\""), std::string::npos);
+  const HexMesh& matched = p.MeshOf(Stage::kMatched);
+  const HexMesh& m = p.MeshOf(Stage::kFinal);
+  EXPECT_GT(quality::Summarize(matched, nullptr).inverted, 0u) << "the sphere no longer shows a fold";
+  const quality::QualitySummary q = quality::Summarize(m, nullptr);
+  EXPECT_EQ(q.inverted, 0u);
+  EXPECT_GT(q.min_scaled_jacobian, 0.1);
+  // Boundary nodes off the STL, counted here, against the report's off_target_nodes.
+  const double diag = Diagonal(p.InputStats().bbox);
+  geometry::Bvh stl(p.InputSurface());
+  std::vector<uint32_t> b = mesh::BoundaryQuads(m);
+  std::sort(b.begin(), b.end());
+  b.erase(std::unique(b.begin(), b.end()), b.end());
+  std::size_t off = 0;
+  for (uint32_t v : b) off += std::sqrt(stl.Closest(At(m.positions, v)).distance2) > 1e-6 * diag;
+  const std::string key = "\"off_target_nodes\":";
+  const std::size_t at = report.find(key);
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_EQ(std::to_string(off), report.substr(at + key.size(), report.find_first_of(",}", at) - at - key.size()));
+}
 
 }  // namespace
 }  // namespace hex::pipeline

@@ -59,7 +59,8 @@ const DEFAULT_MODULE_URL = new URL('../../build/wasm/hexmesh.mjs', import.meta.u
  * @property {{grid: MeshArrays|null, core: MeshArrays|null, matched: MeshArrays|null,
  *             final: MeshArrays|null}} meshes   each stage's mesh, null when not run
  * @property {{features: boolean, grid: boolean, core: boolean, matched: boolean,
- *             final: boolean}} available         which stages this core implements
+ *             final: boolean}} available         which stages this core runs with the call's
+ *             options (matched and final only with experimentalStages: 1)
  * @property {{stage: string, seconds: number}[]} timings
  * @property {{code: string, message: string}[]} warnings
  */
@@ -315,7 +316,7 @@ export class LocalCore {
     const reportJson = m._reportJson(id);
     const meshes = {}, available = {};
     for (const s of MESH_STAGES) meshes[s] = m._mesh(id, s);
-    for (const s of STAGES) available[s] = m._stageAvailable(s);
+    for (const s of STAGES) available[s] = m._sessionStageAvailable(id, s);
     return {
       report: reportJson ? JSON.parse(reportJson) : null,
       reportJson,
