@@ -491,6 +491,43 @@ async function runTests() {
     CLI, SHARED, SHOTS, MODEL, BIG_MODEL, MESH_TIMEOUT,
   });
 
+  // The experimental matched and final stages, asked for in the Parameters form: the page
+  // shows the final mesh (the top view), built, with no inverted element in the report,
+  // and the experimental warning; set back to 0, the next run ends at the core again.
+  await test('experimental_stages_show_the_final_mesh', async () => {
+    await page.goto(baseUrl);
+    await page.waitForFunction(() => window.__hexmesh && /^(done|error)/.test(window.__hexmesh.status), null, { timeout: MESH_TIMEOUT });
+    await page.locator('#params-card summary').click();
+    const field = page.locator('#opt-experimental-stages');
+    check(await field.count() === 1, 'no experimental-stages field in the Parameters form');
+    await field.fill('1');
+    await field.dispatchEvent('input');
+    const sphere = path.join(SHARED, 'corpus/public', 'sphere.stl');
+    let st = await meshFile(sphere);
+    check(st === 'done', `sphere with experimental stages: status '${st}'`);
+    await waitViews();
+    const av = await page.evaluate(() => window.__hexmesh.available());
+    check(av.matched && av.final, `matched/final not available: ${JSON.stringify(av)}`);
+    const views = await page.evaluate(() => window.__hexmesh.views());
+    check(views.final, `the final mesh is not the view shown: ${JSON.stringify(views)}`);
+    const b = await page.evaluate(() => window.__hexmesh.builds().final);
+    check(b && b.faceCount > 0, 'final: no faces built');
+    const last = await page.evaluate(() => window.__hexmesh.last);
+    check(last && last.meshHexes.final > 0 && last.minScaledJacobian > 0,
+          `final: ${last && last.meshHexes.final} hexes, min SJ ${last && last.minScaledJacobian}`);
+    check(last.warnings.some((w) => w.code === 'experimental_stages'), 'no experimental_stages warning');
+    await shot('experimental_final');
+    await field.fill('0');
+    await field.dispatchEvent('input');
+    const n = await runs();
+    await page.click('#remesh');
+    st = await waitSettled(n);
+    check(st === 'done', `back to the defaults: status '${st}'`);
+    const av2 = await page.evaluate(() => window.__hexmesh.available());
+    check(!av2.final && av2.core, `with 0 the run still has the final stage: ${JSON.stringify(av2)}`);
+    await page.locator('#params-card summary').click();
+  });
+
   await test('no_page_errors', async () => {
     const real = consoleErrors.filter((e) => !/GPU stall|favicon/.test(e) && !/^(Failed to load resource)/.test(e));
     check(real.length === 0, `console errors: ${real.slice(0, 5).join(' | ')}`);
