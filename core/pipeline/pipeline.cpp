@@ -330,9 +330,9 @@ std::string EmptyCoreAdvice(const State& s) {
 
 Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreOptions co;
-  // The margin makes room for the matching stage's buffer layer. Where the core is the
-  // output (this build has no matching stage) it would only erode the mesh: joint at the
-  // defaults loses 36% of its volume with the 0.3 margin against 19% without.
+  // The margin and the visibility cleanup make room for the matching stage's buffer layer.
+  // Where the core is the output (experimental-stages 0) they would only erode the mesh:
+  // joint at the defaults loses 36% of its volume with the 0.3 margin against 19% without.
   co.margin = StageAvailable(Stage::kMatched, s.options) ? s.options.core_margin : 0.0;
   co.visible_normals = StageAvailable(Stage::kMatched, s.options);
   mesh::CoreResult cr = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
