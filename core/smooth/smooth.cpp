@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <exception>
 #include <limits>
 #include <new>
@@ -153,7 +154,7 @@ constexpr std::array<std::array<int, 3>, 8> kCornerEdge = CornerEdges();
 
 /** What RateHex computes. */
 struct HexRate {
-  double sj = kInf;     ///< scaled Jacobian (8 corners and the centre; 0 for a zero edge)
+  double sj = kInf;     ///< scaled Jacobian (8 corners and the centre; 0 for a collapsed edge)
   double kappa2 = 0;    ///< sum of kappa^2 / 9 over the corners in the mask (inf if one <= 0)
   double cond = 0;      ///< max corner kappa / 3 (only when want_cond; inf if singular)
 };
@@ -164,13 +165,16 @@ struct HexRate {
  * report uses the quality:: functions. */
 HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond) {
   HexRate r;
-  double l2[12];
-  bool zero_edge = false;
+  double l2[12], max_l2 = 0;
   for (int e = 0; e < 12; ++e) {
     const Vec3 d = Sub(p[mesh::kHexEdges[e][1]], p[mesh::kHexEdges[e][0]]);
     l2[e] = Dot(d, d);
-    zero_edge = zero_edge || l2[e] <= 1e-30;
+    max_l2 = std::max(max_l2, l2[e]);
   }
+  // An edge under 1e-6 of the hex's longest is collapsed: its corners' frames are
+  // degenerate even where det / (l1 l2 l3) still looks fine (two nodes on one point).
+  bool zero_edge = !(max_l2 > 1e-30);
+  for (int e = 0; e < 12; ++e) zero_edge = zero_edge || l2[e] <= 1e-12 * max_l2;
   // Signed squares (det |det| / product of squared lengths) order like the scaled
   // Jacobians themselves, so one square root at the end replaces twelve.
   double min_s = kInf, max_k2 = 0;
@@ -253,7 +257,7 @@ Around RateAround(const Work& w, uint32_t v, const Vec3& x, double floor) {
   Around a;
   ForHexes(w, v, [&](uint32_t h) {
     const double q = RateHex(Gather(w, h, v, x), 0, true, false).sj;
-    a.inverted += q <= 0;
+    a.inverted += q <= kFoldSj;  // inverted or degenerate: what untangling works on
     a.min_sj = std::min(a.min_sj, q);
     a.keeps = a.keeps && q >= std::min(w.sj[h], floor);
   });
@@ -615,9 +619,11 @@ std::size_t RetractFolded(Work& w, double depth) {
       if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree)) inner[o] = m.hexes[8 * h + k];
     }
   }
-  w.pending.assign(n, 0);
-  w.target.assign(3 * n, 0);
-  w.target_cpos.assign(n, CurvePos{});
+  if (w.pending.empty()) {  // a second call (after untangling) keeps what the first pulled back
+    w.pending.assign(n, 0);
+    w.target.assign(3 * n, 0);
+    w.target_cpos.assign(n, CurvePos{});
+  }
   std::size_t retracted = 0;
   std::vector<uint32_t> todo;
   for (int pass = 0; pass < 64; ++pass) {
@@ -771,17 +777,27 @@ std::size_t SeparateCoincident(Work& w, double tol, double floor) {
         if (w.kind[u] != static_cast<uint8_t>(NodeKind::kFree)) mean = Add(mean, NodePos(w, u)), ++count;
       if (count == 0) continue;
       const Vec3 x = NodePos(w, v);
-      const Vec3 d = Tangential(Sub(Scale(mean, 1.0 / count), x), basis, k);
-      if (!(Length(d) > 0)) continue;
-      done = LineSearch(w, v, Scale(d, 0.5), 8, [&](const Trial& t) {
-        if (Length(Sub(t.x, NodePos(w, other))) < 10 * tol) return false;
-        bool ok = true;
-        ForHexes(w, v, [&](uint32_t h) {
-          const double q = RateHex(Gather(w, h, v, t.x), 0, true, false).sj;
-          ok = ok && q > 0 && q >= std::min(w.sj[h], floor);
+      // Towards the neighbours' mean first, then either way along each free direction by a
+      // quarter of the local edge length (a curve node on a polyline vertex, where the mean's
+      // tangential part vanishes or points at the other node).
+      std::vector<Vec3> dirs = {Scale(Tangential(Sub(Scale(mean, 1.0 / count), x), basis, k), 0.5)};
+      const double l = NodeScale(w, v, Neighbours(w, v));
+      for (int i = 0; i < k; ++i) {
+        dirs.push_back(Scale(basis[i], 0.25 * l));
+        dirs.push_back(Scale(basis[i], -0.25 * l));
+      }
+      for (const Vec3& d : dirs) {
+        if (done || !(Length(d) > 0)) continue;
+        done = LineSearch(w, v, d, 8, [&](const Trial& t) {
+          if (Length(Sub(t.x, NodePos(w, other))) < 10 * tol) return false;
+          bool ok = true;
+          ForHexes(w, v, [&](uint32_t h) {
+            const double q = RateHex(Gather(w, h, v, t.x), 0, true, false).sj;
+            ok = ok && q > 0 && q >= std::min(w.sj[h], floor);
+          });
+          return ok;
         });
-        return ok;
-      });
+      }
     }
     left += !done;
   }
@@ -789,13 +805,20 @@ std::size_t SeparateCoincident(Work& w, double tol, double floor) {
 }
 
 /** The staged fit's loop: sweeps of FitSweep and FitRelax until every pending node is on
- * its target or neither moves a node. */
+ * its target, neither moves a node, or three rounds bring no node onto its target. */
 void FitLoop(Work& w, const ImproveOptions& o) {
+  std::size_t best = SIZE_MAX;
+  int stalled = 0;
   for (int round = 0; round < o.fit_rounds; ++round) {
     const std::size_t fitted = FitSweep(w, o.fit_floor);
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;
-    if (std::find(w.pending.begin(), w.pending.end(), 1) == w.pending.end()) return;
+    const std::size_t left = static_cast<std::size_t>(std::count(w.pending.begin(), w.pending.end(), 1));
+    if (left == 0) return;
+    // Partial steps alone do not count: three rounds without a node reaching its target end it.
+    stalled = left < best ? 0 : stalled + 1;
+    best = std::min(best, left);
+    if (stalled >= 3) return;
     const std::size_t relaxed = FitRelax(w, o.sj_target);
     w.stats->optimisation_moves += relaxed;
     if (fitted == 0 && relaxed == 0) return;
@@ -884,7 +907,7 @@ bool Untangle(Work& w, const ImproveOptions& o, const FractionFn& progress) {
     std::fill(near.begin(), near.end(), 0);
     bool any = false;
     for (uint32_t h = 0; h < w.sj.size(); ++h) {
-      if (w.sj[h] > 0) continue;
+      if (w.sj[h] > kFoldSj) continue;
       any = true;
       for (int i = 0; i < 8; ++i) MarkRing(w, w.m->hexes[8 * h + i], &near);
     }
@@ -941,12 +964,26 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
     r->constraints.kind[v] = static_cast<uint8_t>(NodeKind::kSurface);
     r->constraints.id[v] = w.proj->PatchAt(NodePos(w, v));
   }
+  // Off target: a constrained node farther than 1e-6 of the diagonal from its own patch,
+  // curve or CV, measured here (not taken from the fit's bookkeeping).
   r->stats.off_target_nodes = 0;
   r->stats.max_off_target = r->stats.max_off_target_rel = 0;
-  for (uint32_t v = 0; v < w.pending.size(); ++v) {
-    if (!w.pending[v]) continue;
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    const uint8_t k = w.kind[v];
+    const Vec3 x = NodePos(w, v);
+    Vec3 y = x, n;
+    if (k == static_cast<uint8_t>(NodeKind::kCorner)) {
+      if (Pending(w, v)) y = {w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]};
+    } else if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+      y = w.proj->Point(w.id[v], w.proj->Locate(w.id[v], x));
+    } else if (k == kAnySurface) {
+      if (!w.proj->OnSurface(x, &y, &n)) y = x;
+    } else if (k == static_cast<uint8_t>(NodeKind::kSurface)) {
+      if (!w.proj->OnPatch(w.id[v], x, &y, &n)) y = x;
+    }
+    const double gap = Length(Sub(x, y));
+    if (!(gap > 1e3 * w.coincident_tol)) continue;
     ++r->stats.off_target_nodes;
-    const double gap = Length(Sub(NodePos(w, v), {w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]}));
     const double l = NodeScale(w, v, Neighbours(w, v));
     r->stats.max_off_target = std::max(r->stats.max_off_target, gap);
     if (l > 0) r->stats.max_off_target_rel = std::max(r->stats.max_off_target_rel, gap / l);
@@ -970,11 +1007,11 @@ void AddWarnings(ImproveResult* r) {
                                "(sin(theta) < 0.3); they slide on the surface instead"});
   if (st.off_target_nodes > 0)
     r->warnings.push_back({"fit_incomplete",
-                           std::to_string(st.off_target_nodes) + " of the " +
+                           std::to_string(st.off_target_nodes) +
+                               " boundary nodes are off the STL: of the " +
                                std::to_string(st.fit_retracted) +
-                               " boundary nodes pulled back off the STL to undo folded elements "
-                               "could not reach it again without inverting an element; the "
-                               "largest gap is " + std::to_string(st.max_off_target) + " (" +
+                               " pulled back to undo folded elements, they could not reach it "
+                               "again without inverting an element; the largest gap is " + std::to_string(st.max_off_target) + " (" +
                                std::to_string(st.max_off_target_rel) + " of the local edge length)"});
   if (st.coincident_after > 0)
     r->warnings.push_back({"coincident_nodes",
@@ -989,13 +1026,13 @@ void AddWarnings(ImproveResult* r) {
 /** The three phases on a prepared Work; false when cancelled. */
 bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   if (o.staged_fit && o.fit_first) {
-    w.stats->fit_retracted = RetractFolded(w, o.fit_depth);
+    w.stats->fit_retracted += RetractFolded(w, o.fit_depth);
     FitLoop(w, o);
   }
   if (!Untangle(w, o, progress)) return false;
   // What untangling on the constraints could not undo: pulled off the STL, then back.
   if (o.staged_fit && std::any_of(w.sj.begin(), w.sj.end(), [](double q) { return q <= kFoldSj; })) {
-    w.stats->fit_retracted = RetractFolded(w, o.fit_depth);
+    w.stats->fit_retracted += RetractFolded(w, o.fit_depth);
     FitLoop(w, o);
   }
   ImproveStats& st = *w.stats;

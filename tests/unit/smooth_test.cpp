@@ -717,6 +717,44 @@ TEST(Smooth, StagedFitLeavesNoInvertedElementAndCountsTheNodesOffTheSurface) {
   EXPECT_EQ(r.mesh.positions, again.mesh.positions);
 }
 
+/** Shortest over longest edge of every hex, the smallest of those ratios. */
+double MinEdgeRatio(const HexMesh& m) {
+  double worst = INFINITY;
+  for (std::size_t h = 0; h < m.HexCount(); ++h) {
+    double lo = INFINITY, hi = 0;
+    for (const auto& e : mesh::kHexEdges) {
+      const uint32_t a = m.hexes[8 * h + e[0]], b = m.hexes[8 * h + e[1]];
+      const Vec3 d = {m.positions[3 * a] - m.positions[3 * b], m.positions[3 * a + 1] - m.positions[3 * b + 1],
+                      m.positions[3 * a + 2] - m.positions[3 * b + 2]};
+      lo = std::fmin(lo, geometry::Length(d));
+      hi = std::fmax(hi, geometry::Length(d));
+    }
+    worst = std::fmin(worst, lo / hi);
+  }
+  return worst;
+}
+
+// An interior node put (almost) onto its neighbour collapses the edge between them: the
+// corner formula can still give those hexes a positive scaled Jacobian, but the quality stage
+// must see them as degenerate: untangling alone (no smoothing) moves the node off.
+TEST(Smooth, CollapsedEdgeIsUndone) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 4);
+  const uint32_t v = (2 * 5 + 2) * 5 + 2, u = v + 1;  // (2,2,2) and (3,2,2)
+  for (int a = 0; a < 3; ++a) b.mesh.positions[3 * v + a] = b.mesh.positions[3 * u + a];
+  b.mesh.positions[3 * v] -= 1e-10;  // 1e-10 from u along the edge: every corner frame stays
+                                      // orthogonal, so the corner formula alone sees no defect
+  ASSERT_LT(MinEdgeRatio(b.mesh), 1e-6);
+  ImproveOptions o;  // untangling alone: only an element seen as degenerate gets moved
+  o.laplacian_sweeps = 0;
+  o.iterations = 0;
+  o.repair_topology = false;
+  const ImproveResult r = Improve(b, md, o);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  EXPECT_GT(MinEdgeRatio(r.mesh), 0.05);
+  EXPECT_EQ(Inverted(r.mesh), 0u);
+}
+
 TEST(WorstElements, LowestFirstWithPlace) {
   const Model md = BoxModel();
   Block b = BoxBlock(md, 3);
