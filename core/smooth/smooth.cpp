@@ -684,8 +684,8 @@ std::size_t RetractFolded(Work& w, double depth) {
 }
 
 /** Staged fit, step 2: each pending node tries its target, then 1/2, 1/4, ... 1/64 of the
- * way there; the first trial that leaves every hex around it with SJ > 0 and SJ >=
- * min(its current SJ, floor) is taken. Returns the number of nodes moved. */
+ * way there; the first trial that leaves every hex around it with SJ > kFoldSj and
+ * SJ >= min(its current SJ, floor) is taken. Returns the number of nodes moved. */
 std::size_t FitSweep(Work& w, double floor) {
   std::size_t moved = 0;
   for (uint32_t v = 0; v < w.kind.size(); ++v) {
@@ -703,7 +703,7 @@ std::size_t FitSweep(Work& w, double floor) {
       ForHexes(w, v, [&](uint32_t h) {
         if (!ok) return;
         const double q = RateHex(Gather(w, h, v, y), 0, true, false).sj;
-        ok = q > 0 && (last || q >= std::min(w.sj[h], floor));
+        ok = q > kFoldSj && (last || q >= std::min(w.sj[h], floor));
       });
       if (!ok) continue;
       for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];

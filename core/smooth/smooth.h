@@ -60,7 +60,7 @@ struct ImproveOptions {
   /// Staged fit (before untangling): the outer nodes of inverted buffer hexes are pulled
   /// back to fit_depth x the local edge length above their core node, then move towards
   /// their target on the STL in fractions (1, 1/2, ... 1/64), a trial taken only if every
-  /// hex around keeps SJ > 0 and SJ >= min(its SJ, fit_floor); the free nodes near them
+  /// hex around keeps SJ > 0.001 and SJ >= min(its SJ, fit_floor); the free nodes near them
   /// are optimised between sweeps (at most fit_rounds). A node that cannot reach its
   /// target without inverting an element stays off the STL (stats.off_target_nodes,
   /// warning fit_incomplete): a valid mesh comes before an exact fit.
