@@ -1223,7 +1223,11 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
       (r.stats.inverted_after > 0 || r.stats.min_sj_after <= kFoldSj)) {
     ImproveOptions first = o;
     first.fit_first = true;
-    ImproveResult r2 = ImproveOnce(m, c, s, f, bvh, first, nullptr);
+    // The rerun holds the progress bar where it is but still honours a cancel.
+    FractionFn hold = nullptr;
+    if (progress) hold = [&progress](double) { return progress(0.9); };
+    ImproveResult r2 = ImproveOnce(m, c, s, f, bvh, first, hold);
+    if (r2.status == Status::kCancelled) return r2;
     const bool better = r2.status == Status::kOk &&
                         (r2.stats.inverted_after < r.stats.inverted_after ||
                          (r2.stats.inverted_after == r.stats.inverted_after &&
