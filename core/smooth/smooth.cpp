@@ -360,6 +360,27 @@ Trial Constrain(Work& w, uint32_t v, const Vec3& d) {
   return t;
 }
 
+/** Rates the hexes around v again (after v moved). */
+void Rerate(Work& w, uint32_t v) {
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
+    w.sj[h] = r.sj;
+    w.cond[h] = static_cast<float>(r.cond);
+  });
+}
+
+/** True when v at y leaves every hex around it with SJ > above and, unless only_above,
+ *  SJ >= min(its current SJ, floor): the staged fit's acceptance rule. */
+bool KeepsHexes(const Work& w, uint32_t v, const Vec3& y, double above, double floor, bool only_above) {
+  bool ok = true;
+  ForHexes(w, v, [&](uint32_t h) {
+    if (!ok) return;
+    const double q = RateHex(Gather(w, h, v, y), 0, true, false).sj;
+    ok = q > above && (only_above || q >= std::min(w.sj[h], floor));
+  });
+  return ok;
+}
+
 /** Moves node v to an accepted trial and refreshes the quality of its hexes. */
 void Commit(Work& w, uint32_t v, const Trial& t) {
   for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = t.x[a];
@@ -367,11 +388,7 @@ void Commit(Work& w, uint32_t v, const Trial& t) {
   if (!w.moved[v]) ++w.stats->nodes_moved;
   w.moved[v] = 1;
   ++w.stats->moves;
-  ForHexes(w, v, [&](uint32_t h) {
-    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
-    w.sj[h] = r.sj;
-    w.cond[h] = static_cast<float>(r.cond);
-  });
+  Rerate(w, v);
 }
 
 /** Tries v + t d for t = 1, 1/2, ... (halvings times); commits the first trial accepted
@@ -589,15 +606,6 @@ void MarkRing(const Work& w, uint32_t v, std::vector<uint8_t>* mark) {
 /** True for a node the staged fit has not yet put on its target. */
 bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
 
-/** Rates the hexes around v again (after its position changed outside Commit). */
-void Rerate(Work& w, uint32_t v) {
-  ForHexes(w, v, [&](uint32_t h) {
-    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
-    w.sj[h] = r.sj;
-    w.cond[h] = static_cast<float>(r.cond);
-  });
-}
-
 /** Staged fit, step 1 (matching-and-quality.md sections 1 and 7.8: CINO-C moves nodes to
  * their targets in fractions with an SJ back-off, HO-C keeps the last valid state): every
  * outer node of a buffer hex (local corners 4-7 over inner corners 0-3) that belongs to an
@@ -699,13 +707,7 @@ std::size_t FitSweep(Work& w, double floor) {
     double f = 1;
     for (int k = 0; k <= (last ? 0 : 6); ++k, f *= 0.5) {
       const Vec3 y = k == 0 ? t : Add(x, Scale(d, f));
-      bool ok = true;
-      ForHexes(w, v, [&](uint32_t h) {
-        if (!ok) return;
-        const double q = RateHex(Gather(w, h, v, y), 0, true, false).sj;
-        ok = q > kFoldSj && (last || q >= std::min(w.sj[h], floor));
-      });
-      if (!ok) continue;
+      if (!KeepsHexes(w, v, y, kFoldSj, floor, last)) continue;
       for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
       if (k == 0) {
         w.pending[v] = 0;
@@ -789,13 +791,7 @@ std::size_t SeparateCoincident(Work& w, double tol, double floor) {
       for (const Vec3& d : dirs) {
         if (done || !(Length(d) > 0)) continue;
         done = LineSearch(w, v, d, 8, [&](const Trial& t) {
-          if (Length(Sub(t.x, NodePos(w, other))) < 10 * tol) return false;
-          bool ok = true;
-          ForHexes(w, v, [&](uint32_t h) {
-            const double q = RateHex(Gather(w, h, v, t.x), 0, true, false).sj;
-            ok = ok && q > 0 && q >= std::min(w.sj[h], floor);
-          });
-          return ok;
+          return Length(Sub(t.x, NodePos(w, other))) >= 10 * tol && KeepsHexes(w, v, t.x, 0, floor, false);
         });
       }
     }

@@ -137,14 +137,21 @@ TEST(CoreMeshTest, AdaptiveGridCoreIsManifoldAndHonoursTheMargin) {
 
 // Property: a union of random overlapping spheres gives many edge- and vertex-touching cell
 // configurations; after cleanup the core boundary must be a closed, oriented 2-manifold.
+/** Eight random spheres (centres in `pos`^3, radii from `rad`), finished as one surface. */
+Surface BlobUnion(std::mt19937& rng, std::uniform_real_distribution<double>& pos,
+                  std::uniform_real_distribution<double>& rad) {
+  Surface s;
+  for (int k = 0; k < 8; ++k) testing::Append(&s, testing::Sphere({pos(rng), pos(rng), pos(rng)}, rad(rng)));
+  testing::FinishSurface(&s);
+  return s;
+}
+
 TEST(CoreMeshTest, RandomBlobUnionsGiveManifoldCore) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> pos(0.0, 1.0), rad(0.12, 0.3);
   std::size_t total_removed = 0;
   for (int trial = 0; trial < 6; ++trial) {
-    Surface s;
-    for (int k = 0; k < 8; ++k) testing::Append(&s, testing::Sphere({pos(rng), pos(rng), pos(rng)}, rad(rng)));
-    testing::FinishSurface(&s);
+    const Surface s = BlobUnion(rng, pos, rad);
     geometry::Bvh bvh(s);
     grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.25), 1);
     mesh::CoreResult r = mesh::ExtractCore(g, s, bvh);
@@ -199,9 +206,7 @@ TEST(CoreMeshTest, VisibilityCleanupLeavesEveryBoundaryNodeSeenFromOutside) {
   std::uniform_real_distribution<double> pos(0.0, 1.0), rad(0.1, 0.25);
   std::size_t invisible_without = 0, removed = 0, cores = 0;
   for (int trial = 0; trial < 6; ++trial) {
-    Surface s;
-    for (int k = 0; k < 8; ++k) testing::Append(&s, testing::Sphere({pos(rng), pos(rng), pos(rng)}, rad(rng)));
-    testing::FinishSurface(&s);
+    const Surface s = BlobUnion(rng, pos, rad);
     geometry::Bvh bvh(s);
     grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.25), 1);
     const mesh::CoreResult plain = mesh::ExtractCore(g, s, bvh);

@@ -84,10 +84,15 @@ double FeatureFraction(const Surface& s, const geometry::Bvh& edge_bvh, double t
   return total > 0 ? hit / total : 1;
 }
 
-void CheckModel(const std::string& name) {
+std::vector<uint8_t> ReadModel(const std::string& name) {
   std::ifstream in(std::string(HEXMESH_SHARED_DIR) + "/corpus/public/" + name, std::ios::binary);
-  ASSERT_TRUE(in) << name;
-  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(in) << name;
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void CheckModel(const std::string& name) {
+  const std::vector<uint8_t> bytes = ReadModel(name);
+  ASSERT_FALSE(bytes.empty()) << name;
   Pipeline p;
   ASSERT_EQ(p.Load(bytes.data(), bytes.size(), name), Status::kOk) << p.LastMessage();
   ASSERT_EQ(p.RunTo(Stage::kMatched), Status::kOk) << p.LastMessage();
@@ -133,12 +138,6 @@ void CheckModel(const std::string& name) {
 // 0.936 against 0.95). Run them with --gtest_also_run_disabled_tests.
 TEST(PipelineMatched, DISABLED_FandiskMeetsTheJudgeTargets) { CheckModel("fandisk.stl"); }
 TEST(PipelineMatched, DISABLED_JointMeetsTheJudgeTargets) { CheckModel("joint.stl"); }
-
-std::vector<uint8_t> ReadModel(const std::string& name) {
-  std::ifstream in(std::string(HEXMESH_SHARED_DIR) + "/corpus/public/" + name, std::ios::binary);
-  EXPECT_TRUE(in) << name;
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
 
 bool Warned(const Pipeline& p, const std::string& code) {
   for (const Warning& w : p.Warnings())
