@@ -993,7 +993,7 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
 }
 
 /** Warnings for released features and failed untangling. */
-void AddWarnings(ImproveResult* r) {
+void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
   const ImproveStats& st = r->stats;
   if (st.released_nodes > 0)
     r->warnings.push_back({"feature_released",
@@ -1007,7 +1007,9 @@ void AddWarnings(ImproveResult* r) {
                                " boundary nodes are off the STL: of the " +
                                std::to_string(st.fit_retracted) +
                                " pulled back to undo folded elements, they could not reach it "
-                               "again without inverting an element; the largest gap is " + std::to_string(st.max_off_target) + " (" +
+                               "again without an element around them dropping below scaled "
+                               "Jacobian " + std::to_string(o.fit_floor) +
+                               " (or below its own lower value); the largest gap is " + std::to_string(st.max_off_target) + " (" +
                                std::to_string(st.max_off_target_rel) + " of the local edge length)"});
   if (st.coincident_after > 0)
     r->warnings.push_back({"coincident_nodes",
@@ -1038,8 +1040,16 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   if (!ActiveSweeps(w, o, o.iterations, [&](uint32_t v) { return OptimiseNode(w, v, o.sj_target); },
                     &st.optimisation_moves, progress, 0.45, 0.9))
     return false;
-  // The smoothing may have made room for nodes still short of the STL.
-  if (!w.pending.empty()) FitLoop(w, o);
+  // The smoothing may have made room for nodes still short of the STL; what those last
+  // fit moves lowered (down to the fit's floor) gets a few more optimisation sweeps.
+  if (!w.pending.empty()) {
+    const std::size_t fitted = w.stats->fit_moves;
+    FitLoop(w, o);
+    if (w.stats->fit_moves > fitted &&
+        !ActiveSweeps(w, o, o.refit_sweeps, [&](uint32_t v) { return OptimiseNode(w, v, o.sj_target); },
+                      &st.optimisation_moves, progress, 0.9, 0.95))
+      return false;
+  }
   w.stats->coincident_before = CoincidentPairs(w, w.coincident_tol).size();
   w.stats->coincident_after = w.stats->coincident_before > 0
                                   ? SeparateCoincident(w, w.coincident_tol, o.fit_floor) : 0;
@@ -1091,7 +1101,7 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
       return r;
     }
     Output(w, m, c, &r);
-    AddWarnings(&r);
+    AddWarnings(o, &r);
   } catch (const std::bad_alloc&) {
     r = {};
     r.status = Status::kInternal;

@@ -66,8 +66,13 @@ struct ImproveOptions {
   /// warning fit_incomplete): a valid mesh comes before an exact fit.
   bool staged_fit = true;
   double fit_depth = 0.1;
-  double fit_floor = 0.2;
+  /// 0.05, not 0.2: on fandisk, dragknob and joint the lower floor left 209 / 396 / 418
+  /// nodes off the STL instead of 360 / 733 / 598, with the same minimum scaled Jacobian
+  /// (the figures of every public model are in the issue notes).
+  double fit_floor = 0.05;
   int fit_rounds = 30;
+  /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
+  int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first
   /// and, when inverted or degenerate elements remain, the whole stage again with this set,
   /// keeping the better result (stats.fit_first).

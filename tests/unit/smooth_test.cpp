@@ -717,6 +717,35 @@ TEST(Smooth, StagedFitLeavesNoInvertedElementAndCountsTheNodesOffTheSurface) {
   EXPECT_EQ(r.mesh.positions, again.mesh.positions);
 }
 
+TEST(Smooth, LowerFitFloorLetsElementsGoLowerAndTheMeshStaysValid) {
+  // The fit's floor bounds how far a fit move may lower an element: min(its SJ, floor).
+  // With 0.05 instead of 0.2 the fit takes moves the higher floor refuses, so the lowest
+  // element ends lower, and the mesh is still valid with its off-surface count exact. (The
+  // lower floor is not monotone in the nodes it brings home: here it leaves two more off,
+  // while on fandisk, dragknob and joint it left about 40 % fewer; see the issue notes.)
+  const FoldedBox fb = MakeFoldedBox();
+  ImproveOptions o;
+  o.untangle_sweeps = 0;  // the fit alone
+  o.repair_topology = false;
+  auto run = [&](double floor) {
+    ImproveOptions opt = o;
+    opt.fit_floor = floor;
+    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
+  };
+  const ImproveResult high = run(0.2), low = run(0.05);
+  ASSERT_EQ(high.status, Status::kOk) << high.message;
+  ASSERT_EQ(low.status, Status::kOk) << low.message;
+  std::printf("folded box: off the surface %zu with fit floor 0.2, %zu with 0.05 (min SJ %.3f, %.3f)\n",
+              high.stats.off_target_nodes, low.stats.off_target_nodes, high.stats.min_sj_after,
+              low.stats.min_sj_after);
+  EXPECT_LT(low.stats.min_sj_after, high.stats.min_sj_after);
+  for (const ImproveResult* r : {&high, &low}) {
+    EXPECT_EQ(OffSurface(r->mesh, r->constraints, fb.md), r->stats.off_target_nodes);
+    EXPECT_EQ(Inverted(r->mesh), 0u);
+    EXPECT_GT(quality::Summarize(r->mesh, nullptr).min_scaled_jacobian, 1e-3);
+  }
+}
+
 /** Shortest over longest edge of every hex, the smallest of those ratios. */
 double MinEdgeRatio(const HexMesh& m) {
   double worst = INFINITY;
