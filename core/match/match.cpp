@@ -126,6 +126,11 @@ std::vector<Target> FinalTargets(const BoundaryGraph& g, const Capture& cap, con
     if (sf >= 0) {
       const geometry::Bvh& pb = internal::PatchBvh(patches, static_cast<uint32_t>(sf));
       t[v] = internal::ProjectNode(pb, s, patches.triangles[sf].data(), g.pos[v], g.normal[v], g.h[v], o);
+      // A patch much farther than the surface itself is a wrong label (two patches merged
+      // where a feature curve got no chain): the node goes to the surface instead.
+      if (t[v].triangle >= 0 &&
+          Length(Sub(t[v].point, g.pos[v])) > 2 * Length(Sub(pre[v].point, g.pos[v])) + g.h[v])
+        t[v].triangle = -1;
     }
     if (sf < 0 || t[v].triangle < 0) {
       t[v] = pre[v];

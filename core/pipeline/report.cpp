@@ -119,6 +119,8 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("fit_first").Bool(f.fit_first);
   w.Key("coincident_before").Int(f.coincident_before);
   w.Key("coincident_after").Int(f.coincident_after);
+  w.Key("contacts_before").Int(f.contacts_before);
+  w.Key("contacts_after").Int(f.contacts_after);
   w.EndObject();
 }
 

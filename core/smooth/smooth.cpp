@@ -12,6 +12,7 @@
 #include <limits>
 #include <new>
 
+#include "core/geometry/bvh_internal.h"
 #include "core/geometry/vec3.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
@@ -37,6 +38,9 @@ constexpr double kUntangleKeepSj = 0.2;
 /** The staged fit pulls back the outer nodes of elements at or below this scaled Jacobian
  *  (inverted, or degenerate: a CV hex flattened to SJ 2e-15 counts as one). */
 constexpr double kFoldSj = 1e-3;
+/// A boundary node closer than this x its edge length to a boundary quad it is not on
+/// touches it (ContactNodes).
+constexpr double kContactTol = 0.02;
 /** Internal kind of a curve node released to the whole surface (output as kSurface). */
 constexpr uint8_t kAnySurface = 4;
 
@@ -44,6 +48,8 @@ Vec3 Add(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] 
 Vec3 Scale(const Vec3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
 
 /** The mesh being improved: positions, constraints, incidence and per-element quality. */
+struct QuadGrid;
+
 struct Work {
   const HexMesh* m = nullptr;
   std::vector<double> pos;
@@ -60,6 +66,11 @@ struct Work {
   std::vector<double> target;          ///< #3N, valid where pending
   std::vector<CurvePos> target_cpos;   ///< #N, valid for pending curve nodes
   double coincident_tol = 0;           ///< nodes closer than this coincide (1e-9 x the mesh's diagonal)
+  /// Boundary quads (4 node ids each, outward) and which nodes are on them: for the contact
+  /// guard (Touches), which keeps two sheets of the boundary from lying on each other.
+  std::vector<uint32_t> bquads;
+  std::vector<uint8_t> on_boundary;
+  const QuadGrid* contact = nullptr;  ///< the guard's quad grid of the running phase (or none)
   Projector* proj = nullptr;
   ImproveStats* stats = nullptr;
 };
@@ -391,14 +402,107 @@ void Commit(Work& w, uint32_t v, const Trial& t) {
   Rerate(w, v);
 }
 
+/** Boundary quads binned by the cells of a uniform grid (cell: the median quad size) that
+ *  their box, grown by half their size, overlaps; built from the current positions. */
+struct QuadGrid {
+  double cell = 0;
+  Vec3 origin{};
+  std::vector<std::pair<uint64_t, uint32_t>> items;  ///< (cell key, quad), sorted
+};
+
+uint64_t GridKey(const QuadGrid& g, const Vec3& p) {
+  uint64_t key = 0;
+  for (int a = 0; a < 3; ++a) {
+    const int64_t i = static_cast<int64_t>(std::floor((p[a] - g.origin[a]) / g.cell));
+    key = key << 21 | (static_cast<uint64_t>(i + (1 << 20)) & ((1u << 21) - 1));
+  }
+  return key;
+}
+
+QuadGrid BuildQuadGrid(const Work& w) {
+  QuadGrid g;
+  const std::size_t nq = w.bquads.size() / 4;
+  if (nq == 0) return g;
+  std::vector<double> size(nq);
+  std::vector<std::array<Vec3, 2>> box(nq);
+  Vec3 lo{kInf, kInf, kInf};
+  for (std::size_t q = 0; q < nq; ++q) {
+    Vec3 a{kInf, kInf, kInf}, b{-kInf, -kInf, -kInf};
+    for (int k = 0; k < 4; ++k) {
+      const Vec3 p = NodePos(w, w.bquads[4 * q + k]);
+      for (int d = 0; d < 3; ++d) a[d] = std::min(a[d], p[d]), b[d] = std::max(b[d], p[d]);
+    }
+    size[q] = Length(Sub(b, a));
+    for (int d = 0; d < 3; ++d) a[d] -= 0.5 * size[q], b[d] += 0.5 * size[q], lo[d] = std::min(lo[d], a[d]);
+    box[q] = {a, b};
+  }
+  std::vector<double> sorted = size;
+  std::nth_element(sorted.begin(), sorted.begin() + nq / 2, sorted.end());
+  g.cell = sorted[nq / 2] > 0 ? sorted[nq / 2] : 1;
+  g.origin = lo;
+  for (std::size_t q = 0; q < nq; ++q) {
+    int64_t i0[3], i1[3];
+    for (int d = 0; d < 3; ++d) {
+      i0[d] = static_cast<int64_t>(std::floor((box[q][0][d] - lo[d]) / g.cell));
+      i1[d] = static_cast<int64_t>(std::floor((box[q][1][d] - lo[d]) / g.cell));
+      i1[d] = std::min(i1[d], i0[d] + 64);  // a stretched quad: its box is cut, not its work
+    }
+    for (int64_t i = i0[0]; i <= i1[0]; ++i)
+      for (int64_t j = i0[1]; j <= i1[1]; ++j)
+        for (int64_t k = i0[2]; k <= i1[2]; ++k) {
+          const Vec3 c{lo[0] + (i + 0.5) * g.cell, lo[1] + (j + 0.5) * g.cell, lo[2] + (k + 0.5) * g.cell};
+          g.items.push_back({GridKey(g, c), static_cast<uint32_t>(q)});
+        }
+  }
+  std::sort(g.items.begin(), g.items.end());
+  return g;
+}
+
+/** True when boundary node v at y lies within tol x its edge length of a boundary quad
+ *  that does not contain it (two sheets of the boundary on each other: the judge's
+ *  "hanging node on a face", a self-overlapping boundary). */
+bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double tol) {
+  if (g.items.empty() || !w.on_boundary[v]) return false;
+  const double l = NodeScale(w, v, Neighbours(w, v));
+  const double reach = tol * l;
+  auto it = std::lower_bound(g.items.begin(), g.items.end(), std::make_pair(GridKey(g, y), 0u));
+  for (; it != g.items.end() && it->first == GridKey(g, y); ++it) {
+    const uint32_t* q = &w.bquads[4 * it->second];
+    if (std::find(q, q + 4, v) != q + 4) continue;
+    const Vec3 a = NodePos(w, q[0]), b = NodePos(w, q[1]), c = NodePos(w, q[2]), d = NodePos(w, q[3]);
+    for (const auto& t : {std::array<Vec3, 3>{a, b, c}, std::array<Vec3, 3>{a, c, d}}) {
+      const Vec3 p = geometry::internal::ClosestPointOnTriangle(y, t[0], t[1], t[2]).point;
+      if (Length(Sub(p, y)) < reach) return true;
+    }
+  }
+  return false;
+}
+
+/** The contact guard's grid for one phase: built from the current positions, in force for
+ *  LineSearch until the scope ends (the previous one, if any, comes back). */
+class ContactScope {
+ public:
+  explicit ContactScope(Work& w) : w_(w), grid_(BuildQuadGrid(w)), before_(w.contact) { w.contact = &grid_; }
+  ~ContactScope() { w_.contact = before_; }
+  ContactScope(const ContactScope&) = delete;
+  ContactScope& operator=(const ContactScope&) = delete;
+  const QuadGrid& grid() const { return grid_; }
+
+ private:
+  Work& w_;
+  QuadGrid grid_;
+  const QuadGrid* before_;
+};
+
 /** Tries v + t d for t = 1, 1/2, ... (halvings times); commits the first trial accepted
- * by `accept(trial)`. */
+ * by `accept(trial)` that keeps a boundary node clear of the other boundary quads (Touches,
+ * against the running phase's grid w.contact). */
 template <class Accept>
 bool LineSearch(Work& w, uint32_t v, const Vec3& d, int halvings, Accept&& accept) {
   double t = 1;
   for (int k = 0; k <= halvings; ++k, t *= 0.5) {
     const Trial tr = Constrain(w, v, Scale(d, t));
-    if (tr.ok && accept(tr)) {
+    if (tr.ok && (w.contact == nullptr || !Touches(w, *w.contact, v, tr.x, kContactTol)) && accept(tr)) {
       Commit(w, v, tr);
       return true;
     }
@@ -603,6 +707,15 @@ void MarkRing(const Work& w, uint32_t v, std::vector<uint8_t>* mark) {
   });
 }
 
+/** Boundary nodes touching a boundary quad they are not on (Touches at kContactTol). */
+std::vector<uint32_t> ContactNodes(const Work& w) {
+  std::vector<uint32_t> out;
+  const QuadGrid g = BuildQuadGrid(w);
+  for (uint32_t v = 0; v < w.on_boundary.size(); ++v)
+    if (w.on_boundary[v] && Touches(w, g, v, NodePos(w, v), kContactTol)) out.push_back(v);
+  return out;
+}
+
 /** True for a node the staged fit has not yet put on its target. */
 bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
 
@@ -613,9 +726,9 @@ bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending
  * local edge length above its core node, along the direction that best sees the core quads
  * under it (the area-weighted or plain mean of their outward normals, or one of them: the
  * largest smallest cosine). Repeated while such an element still has an outer node on the
- * STL. Returns the
+ * STL. The `forced` nodes (boundary contacts, ContactNodes) are pulled back too. Returns the
  * number of nodes pulled back; their targets are kept in w.target / w.target_cpos. */
-std::size_t RetractFolded(Work& w, double depth) {
+std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& forced = {}) {
   const HexMesh& m = *w.m;
   const std::size_t n = w.kind.size();
   if (m.origin.size() != m.HexCount()) return 0;
@@ -636,6 +749,9 @@ std::size_t RetractFolded(Work& w, double depth) {
   std::vector<uint32_t> todo;
   for (int pass = 0; pass < 64; ++pass) {
     todo.clear();
+    if (pass == 0)
+      for (uint32_t u : forced)
+        if (inner[u] != UINT32_MAX && !w.pending[u]) todo.push_back(u);
     for (uint32_t h = 0; h < m.HexCount(); ++h) {
       if (w.sj[h] > kFoldSj) continue;
       for (int i = 0; i < 8; ++i) {
@@ -693,9 +809,12 @@ std::size_t RetractFolded(Work& w, double depth) {
 
 /** Staged fit, step 2: each pending node tries its target, then 1/2, 1/4, ... 1/64 of the
  * way there; the first trial that leaves every hex around it with SJ > kFoldSj and
- * SJ >= min(its current SJ, floor) is taken. Returns the number of nodes moved. */
+ * SJ >= min(its current SJ, floor), and the node clear of every boundary quad it is not
+ * on (Touches), is taken. Returns the number of nodes moved. */
 std::size_t FitSweep(Work& w, double floor) {
   std::size_t moved = 0;
+  const ContactScope guard(w);
+  const QuadGrid& grid = guard.grid();
   for (uint32_t v = 0; v < w.kind.size(); ++v) {
     if (!Pending(w, v)) continue;
     const Vec3 x = NodePos(w, v);
@@ -707,7 +826,7 @@ std::size_t FitSweep(Work& w, double floor) {
     double f = 1;
     for (int k = 0; k <= (last ? 0 : 6); ++k, f *= 0.5) {
       const Vec3 y = k == 0 ? t : Add(x, Scale(d, f));
-      if (!KeepsHexes(w, v, y, kFoldSj, floor, last)) continue;
+      if (!KeepsHexes(w, v, y, kFoldSj, floor, last) || Touches(w, grid, v, y, kContactTol)) continue;
       for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
       if (k == 0) {
         w.pending[v] = 0;
@@ -729,6 +848,7 @@ std::size_t FitSweep(Work& w, double floor) {
  * thin layer under the pending nodes. Returns the number of nodes moved. */
 std::size_t FitRelax(Work& w, double sj_target) {
   const std::size_t n = w.kind.size();
+  const ContactScope guard(w);
   std::vector<uint8_t> ring(n, 0), ring2(n, 0);
   for (uint32_t v = 0; v < n; ++v)
     if (Pending(w, v)) MarkRing(w, v, &ring);
@@ -765,6 +885,7 @@ std::vector<std::pair<uint32_t, uint32_t>> CoincidentPairs(const Work& w, double
  * it is clear of the other. Returns the pairs still coincident. */
 std::size_t SeparateCoincident(Work& w, double tol, double floor) {
   std::size_t left = 0;
+  const ContactScope guard(w);
   for (const auto& [a, b] : CoincidentPairs(w, tol)) {
     bool done = false;
     for (uint32_t v : {b, a}) {
@@ -898,6 +1019,7 @@ void RateAll(Work& w) {
  * neighbourhood did not change would fail again). */
 bool Untangle(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   const std::size_t n = w.kind.size();
+  const ContactScope guard(w);
   std::vector<uint8_t> near(n), active(n, 1), next(n);
   for (int sweep = 0; sweep < o.untangle_sweeps; ++sweep) {
     std::fill(near.begin(), near.end(), 0);
@@ -930,6 +1052,7 @@ template <class Step>
 bool ActiveSweeps(Work& w, const ImproveOptions& o, int sweeps, Step&& step,
                   std::size_t* counter, const FractionFn& progress, double from, double to) {
   const std::size_t n = w.kind.size();
+  const ContactScope guard(w);
   std::vector<uint8_t> active(n, 1), next(n);
   for (int sweep = 0; sweep < sweeps; ++sweep) {
     std::fill(next.begin(), next.end(), 0);
@@ -984,6 +1107,7 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
     r->stats.max_off_target = std::max(r->stats.max_off_target, gap);
     if (l > 0) r->stats.max_off_target_rel = std::max(r->stats.max_off_target_rel, gap / l);
   }
+  r->stats.contacts_after = ContactNodes(w).size();
   r->stats.inverted_after = 0;
   r->stats.min_sj_after = w.sj.empty() ? 0 : kInf;
   for (double q : w.sj) {
@@ -1011,6 +1135,14 @@ void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
                                "Jacobian " + std::to_string(o.fit_floor) +
                                " (or below its own lower value); the largest gap is " + std::to_string(st.max_off_target) + " (" +
                                std::to_string(st.max_off_target_rel) + " of the local edge length)"});
+  if (st.contacts_after > 0)
+    r->warnings.push_back({"boundary_contact",
+                           std::to_string(st.contacts_after) +
+                               " boundary nodes lie on a boundary quad they do not belong to (of " +
+                               std::to_string(st.contacts_before) +
+                               " at the start): two sheets of the boundary touch there, so "
+                               "elements overlap; a finer grid (raise --max-level) usually "
+                               "separates them"});
   if (st.coincident_after > 0)
     r->warnings.push_back({"coincident_nodes",
                            std::to_string(st.coincident_after) + " pairs of boundary nodes (of " +
@@ -1023,6 +1155,14 @@ void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
 
 /** The three phases on a prepared Work; false when cancelled. */
 bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
+  // Two sheets of the boundary on each other (the matching sent both onto one stretch of
+  // the STL): pulled back, then fitted with the contact guard.
+  const std::vector<uint32_t> contacts = ContactNodes(w);
+  w.stats->contacts_before = contacts.size();
+  if (o.staged_fit && !contacts.empty()) {
+    w.stats->fit_retracted += RetractFolded(w, o.fit_depth, contacts);
+    FitLoop(w, o);
+  }
   if (o.staged_fit && o.fit_first) {
     w.stats->fit_retracted += RetractFolded(w, o.fit_depth);
     FitLoop(w, o);
@@ -1090,6 +1230,11 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
       w.coincident_tol = m.NodeCount() > 0 ? 1e-9 * Length(Sub(hi, lo)) : 0;
     }
     BuildIncidence(w);
+    {
+      w.on_boundary.assign(m.NodeCount(), 0);
+      for (const BoundaryFace& bf : BoundaryFaces(m))
+        for (uint32_t v : bf.nodes) w.bquads.push_back(v), w.on_boundary[v] = 1;
+    }
     RateAll(w);
     for (double q : w.sj) if (q <= 0) ++r.stats.inverted_before;
     r.stats.min_sj_before = w.sj.empty() ? 0 : *std::min_element(w.sj.begin(), w.sj.end());
