@@ -69,6 +69,7 @@ struct Work {
   /// Boundary quads (4 node ids each, outward) and which nodes are on them: for the contact
   /// guard (Touches), which keeps two sheets of the boundary from lying on each other.
   std::vector<uint32_t> bquads;
+  std::vector<uint32_t> bq_off, bq_at;  ///< CSR: the boundary quads at each node
   std::vector<uint8_t> on_boundary;
   const QuadGrid* contact = nullptr;  ///< the guard's quad grid of the running phase (or none)
   Projector* proj = nullptr;
@@ -408,6 +409,7 @@ struct QuadGrid {
   double cell = 0;
   Vec3 origin{};
   std::vector<std::pair<uint64_t, uint32_t>> items;  ///< (cell key, quad), sorted
+  std::vector<std::pair<uint64_t, uint32_t>> nodes;  ///< (cell key, boundary node), sorted
 };
 
 uint64_t GridKey(const QuadGrid& g, const Vec3& p) {
@@ -455,11 +457,22 @@ QuadGrid BuildQuadGrid(const Work& w) {
         }
   }
   std::sort(g.items.begin(), g.items.end());
+  for (uint32_t v = 0; v < w.on_boundary.size(); ++v)
+    if (w.on_boundary[v]) g.nodes.push_back({GridKey(g, NodePos(w, v)), v});
+  std::sort(g.nodes.begin(), g.nodes.end());
   return g;
 }
 
+/** Distance from p to quad (a, b, c, d) as two triangles. */
+double QuadDistance(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+  const Vec3 x = geometry::internal::ClosestPointOnTriangle(p, a, b, c).point;
+  const Vec3 y = geometry::internal::ClosestPointOnTriangle(p, a, c, d).point;
+  return std::min(Length(Sub(x, p)), Length(Sub(y, p)));
+}
+
 /** True when boundary node v at y lies within tol x its edge length of a boundary quad
- *  that does not contain it (two sheets of the boundary on each other: the judge's
+ *  that does not contain it, or one of its own boundary quads (with v at y) comes that
+ *  close to another boundary node: two sheets of the boundary on each other (the judge's
  *  "hanging node on a face", a self-overlapping boundary). */
 bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double tol) {
   if (g.items.empty() || !w.on_boundary[v]) return false;
@@ -469,11 +482,35 @@ bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double
   for (; it != g.items.end() && it->first == GridKey(g, y); ++it) {
     const uint32_t* q = &w.bquads[4 * it->second];
     if (std::find(q, q + 4, v) != q + 4) continue;
-    const Vec3 a = NodePos(w, q[0]), b = NodePos(w, q[1]), c = NodePos(w, q[2]), d = NodePos(w, q[3]);
-    for (const auto& t : {std::array<Vec3, 3>{a, b, c}, std::array<Vec3, 3>{a, c, d}}) {
-      const Vec3 p = geometry::internal::ClosestPointOnTriangle(y, t[0], t[1], t[2]).point;
-      if (Length(Sub(p, y)) < reach) return true;
+    if (QuadDistance(y, NodePos(w, q[0]), NodePos(w, q[1]), NodePos(w, q[2]), NodePos(w, q[3])) < reach)
+      return true;
+  }
+  // The quads at v, with v at y, must not come onto another boundary node either.
+  for (uint32_t i = w.bq_off[v]; i < w.bq_off[v + 1]; ++i) {
+    const uint32_t* q = &w.bquads[4 * w.bq_at[i]];
+    Vec3 p[4], lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
+    for (int k = 0; k < 4; ++k) {
+      p[k] = q[k] == v ? y : NodePos(w, q[k]);
+      for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], p[k][d] - reach), hi[d] = std::max(hi[d], p[k][d] + reach);
     }
+    int64_t i0[3], i1[3];
+    for (int d = 0; d < 3; ++d) {
+      i0[d] = static_cast<int64_t>(std::floor((lo[d] - g.origin[d]) / g.cell));
+      i1[d] = std::min(static_cast<int64_t>(std::floor((hi[d] - g.origin[d]) / g.cell)), i0[d] + 8);
+    }
+    for (int64_t a = i0[0]; a <= i1[0]; ++a)
+      for (int64_t b = i0[1]; b <= i1[1]; ++b)
+        for (int64_t c = i0[2]; c <= i1[2]; ++c) {
+          const Vec3 centre{g.origin[0] + (a + 0.5) * g.cell, g.origin[1] + (b + 0.5) * g.cell,
+                            g.origin[2] + (c + 0.5) * g.cell};
+          const uint64_t key = GridKey(g, centre);
+          auto n = std::lower_bound(g.nodes.begin(), g.nodes.end(), std::make_pair(key, 0u));
+          for (; n != g.nodes.end() && n->first == key; ++n) {
+            const uint32_t u = n->second;
+            if (u == v || std::find(q, q + 4, u) != q + 4) continue;
+            if (QuadDistance(NodePos(w, u), p[0], p[1], p[2], p[3]) < reach) return true;
+          }
+        }
   }
   return false;
 }
@@ -1232,8 +1269,13 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     BuildIncidence(w);
     {
       w.on_boundary.assign(m.NodeCount(), 0);
+      w.bq_off.assign(m.NodeCount() + 1, 0);
       for (const BoundaryFace& bf : BoundaryFaces(m))
-        for (uint32_t v : bf.nodes) w.bquads.push_back(v), w.on_boundary[v] = 1;
+        for (uint32_t v : bf.nodes) w.bquads.push_back(v), w.on_boundary[v] = 1, ++w.bq_off[v + 1];
+      for (std::size_t v = 0; v < m.NodeCount(); ++v) w.bq_off[v + 1] += w.bq_off[v];
+      w.bq_at.resize(w.bquads.size());
+      std::vector<uint32_t> fill(w.bq_off.begin(), w.bq_off.end() - 1);
+      for (uint32_t i = 0; i < w.bquads.size(); ++i) w.bq_at[fill[w.bquads[i]]++] = i / 4;
     }
     RateAll(w);
     for (double q : w.sj) if (q <= 0) ++r.stats.inverted_before;

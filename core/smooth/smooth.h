@@ -103,9 +103,10 @@ struct ImproveStats {
   bool fit_first = false;            ///< the result is the fit-first run (ImproveOptions::fit_first)
   std::size_t coincident_before = 0;  ///< pairs of boundary nodes on one point (1e-9 x diagonal)
   std::size_t coincident_after = 0;   ///< ... still, after they were moved apart
-  /// Boundary nodes on a boundary quad they are not on (within 0.02 of their edge length):
-  /// two sheets of the boundary touching; at the start (pulled back and refitted with a
-  /// guard against it) and at the end.
+  /// Boundary nodes within 0.02 of their edge length of a boundary quad they are not on, or
+  /// whose own boundary quads come that close to another boundary node: two sheets of the
+  /// boundary touching; at the start (pulled back and refitted with a guard against it) and
+  /// at the end.
   std::size_t contacts_before = 0, contacts_after = 0;
 };
 

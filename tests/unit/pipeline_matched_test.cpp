@@ -235,12 +235,13 @@ TEST(PipelineMatched, NoBufferColumnIsStretchedFarBeyondTheSurface) {
 }
 
 // Two sheets of the boundary on each other (a boundary node on a boundary quad it does not
-// belong to: the judge's "hanging node on a face"): u_block's final mesh had 2 such nodes
-// (every element positive, the boundary overlapping itself). The quality stage pulls such
-// nodes back and fits them with a guard; counted here the way the judge counts them.
-TEST(PipelineMatched, FinalBoundaryNeverLiesOnItself) {
+// belong to: the judge's "hanging node on a face"): u_block's and dragknob's final meshes
+// each had 2 such nodes (every element positive, the boundary overlapping itself). The
+// quality stage pulls such nodes back and fits them with a guard (u_block needs the node
+// side of it, dragknob also the quad side); counted here the way the judge counts them.
+void ExpectBoundaryNeverOnItself(const std::string& name) {
   Pipeline p;
-  RunExperimental("u_block.stl", Stage::kFinal, &p);
+  RunExperimental(name, Stage::kFinal, &p);
   const HexMesh& m = p.MeshOf(Stage::kFinal);
   const std::vector<uint32_t> q = mesh::BoundaryQuads(m);
   ASSERT_FALSE(q.empty());
@@ -283,9 +284,12 @@ TEST(PipelineMatched, FinalBoundaryNeverLiesOnItself) {
       }
     }
   }
-  EXPECT_EQ(on_other, 0u) << "boundary nodes lying on another boundary quad";
-  EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u);
+  EXPECT_EQ(on_other, 0u) << name << ": boundary nodes lying on another boundary quad";
+  EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u) << name;
 }
+
+TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItself) { ExpectBoundaryNeverOnItself("u_block.stl"); }
+TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItself) { ExpectBoundaryNeverOnItself("dragknob.stl"); }
 
 }  // namespace
 }  // namespace hex::pipeline
