@@ -72,6 +72,7 @@ struct Work {
   std::vector<uint32_t> bq_off, bq_at;  ///< CSR: the boundary quads at each node
   std::vector<uint8_t> on_boundary;
   const QuadGrid* contact = nullptr;  ///< the guard's quad grid of the running phase (or none)
+  bool contact_guard = true;           ///< ImproveOptions::contact_guard
   Projector* proj = nullptr;
   ImproveStats* stats = nullptr;
 };
@@ -519,7 +520,11 @@ bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double
  *  LineSearch until the scope ends (the previous one, if any, comes back). */
 class ContactScope {
  public:
-  explicit ContactScope(Work& w) : w_(w), grid_(BuildQuadGrid(w)), before_(w.contact) { w.contact = &grid_; }
+  explicit ContactScope(Work& w) : w_(w), before_(w.contact) {
+    if (!w.contact_guard) return;
+    grid_ = BuildQuadGrid(w);
+    w.contact = &grid_;
+  }
   ~ContactScope() { w_.contact = before_; }
   ContactScope(const ContactScope&) = delete;
   ContactScope& operator=(const ContactScope&) = delete;
@@ -1196,7 +1201,7 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   // the STL): pulled back, then fitted with the contact guard.
   const std::vector<uint32_t> contacts = ContactNodes(w);
   w.stats->contacts_before = contacts.size();
-  if (o.staged_fit && !contacts.empty()) {
+  if (o.staged_fit && o.contact_guard && !contacts.empty()) {
     w.stats->fit_retracted += RetractFolded(w, o.fit_depth, contacts);
     FitLoop(w, o);
   }
@@ -1259,6 +1264,7 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     w.moved.assign(m.NodeCount(), 0);
     w.proj = &proj;
     w.stats = &r.stats;
+    w.contact_guard = o.contact_guard;
     {
       Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
       for (std::size_t v = 0; v < m.NodeCount(); ++v)
@@ -1331,6 +1337,7 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   b.topology_ops = a.topology_ops;
   b.split_hexes = a.split_hexes;
   b.fit_first = a.fit_first;
+  b.contact_guard = a.contact_guard;
   r2->warnings.insert(r2->warnings.begin(), r->warnings.begin(), r->warnings.end());
   r2->warnings.push_back(std::move(done));
   *r = std::move(*r2);
@@ -1345,6 +1352,7 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
   ImproveOptions again = o;
   again.repair_topology = false;
   again.fit_first = r->stats.fit_first;  // the order that gave the result being repaired
+  again.contact_guard = r->stats.contact_guard;
   ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
   const std::size_t split = p.added_hexes / 5;
   const bool better = r2.status == Status::kOk &&
@@ -1428,6 +1436,25 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
     if (better) {
       r2.stats.fit_first = true;
       r = std::move(r2);
+    }
+  }
+  // The contact guard can hold back a node untangling needs: if elements are still
+  // inverted, the stage runs once more without it and the result with fewer is kept.
+  if (r.status == Status::kOk && o.contact_guard && r.stats.inverted_after > 0) {
+    FractionFn hold = nullptr;
+    if (progress) hold = [&progress](double) { return progress(0.9); };
+    for (const bool first : {false, true}) {  // both orders, as above
+      if (r.stats.inverted_after == 0) break;
+      ImproveOptions loose = o;
+      loose.contact_guard = false;
+      loose.fit_first = first;
+      ImproveResult r3 = ImproveOnce(m, c, s, f, bvh, loose, hold);
+      if (r3.status == Status::kCancelled) return r3;
+      if (r3.status == Status::kOk && r3.stats.inverted_after < r.stats.inverted_after) {
+        r3.stats.fit_first = first;
+        r3.stats.contact_guard = false;
+        r = std::move(r3);
+      }
     }
   }
   if (r.status != Status::kOk || !o.repair_topology) return r;

@@ -77,6 +77,10 @@ struct ImproveOptions {
   /// and, when inverted or degenerate elements remain, the whole stage again with this set,
   /// keeping the better result (stats.fit_first).
   bool fit_first = false;
+  /// The contact guard (ImproveStats::contacts_before): pull back boundary nodes lying on
+  /// other boundary quads and keep every boundary move clear of them. ImproveQuality runs
+  /// the stage again without it when elements stay inverted, keeping the result with fewer.
+  bool contact_guard = true;
 };
 
 struct ImproveStats {
@@ -108,6 +112,7 @@ struct ImproveStats {
   /// boundary touching; at the start (pulled back and refitted with a guard against it) and
   /// at the end.
   std::size_t contacts_before = 0, contacts_after = 0;
+  bool contact_guard = true;  ///< false: the result is the rerun without the guard
 };
 
 struct ImproveResult {
