@@ -404,31 +404,6 @@ void Commit(Work& w, uint32_t v, const Trial& t) {
   Rerate(w, v);
 }
 
-/** NodeScale(w, v, Neighbours(w, v)) without the heap (same neighbours, same order, same
- *  sum: the contact guard calls it on every trial move of a boundary node). */
-double EdgeScale(const Work& w, uint32_t v) {
-  std::array<uint32_t, 96> nb;
-  std::size_t n = 0;
-  bool overflow = false;
-  ForHexes(w, v, [&](uint32_t h) {
-    const int i = LocalIndex(w, h, v);
-    for (int j : mesh::kCornerNeighbors[i]) {
-      const uint32_t u = w.m->hexes[8 * h + j];
-      if (u == v) continue;
-      if (n == nb.size()) { overflow = true; return; }
-      nb[n++] = u;
-    }
-  });
-  if (overflow) return NodeScale(w, v, Neighbours(w, v));
-  std::sort(nb.begin(), nb.begin() + n);
-  n = static_cast<std::size_t>(std::unique(nb.begin(), nb.begin() + n) - nb.begin());
-  if (n == 0) return 0;
-  const Vec3 x = NodePos(w, v);
-  double sum = 0;
-  for (std::size_t k = 0; k < n; ++k) sum += Length(Sub(NodePos(w, nb[k]), x));
-  return sum / static_cast<double>(n);
-}
-
 /** Boundary quads binned by the cells of a uniform grid (cell: the median quad size) that
  *  their box, grown by half their size, overlaps; built from the current positions. */
 struct QuadGrid {
@@ -502,7 +477,7 @@ double QuadDistance(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, 
  *  "hanging node on a face", a self-overlapping boundary). */
 bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double tol) {
   if (g.items.empty() || !w.on_boundary[v]) return false;
-  const double l = EdgeScale(w, v);
+  const double l = NodeScale(w, v, Neighbours(w, v));
   const double reach = tol * l;
   auto it = std::lower_bound(g.items.begin(), g.items.end(), std::make_pair(GridKey(g, y), 0u));
   for (; it != g.items.end() && it->first == GridKey(g, y); ++it) {
@@ -1269,42 +1244,6 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
 
 namespace {
 
-/** The boundary faces (outward, in (hex, face) order) whose four nodes are constrained:
- *  what the contact guard watches. Only faces of constrained nodes are sorted, so this
- *  costs about the boundary's size, not the mesh's (BoundaryFaces sorts all 6 faces of
- *  every hex). */
-std::vector<std::array<uint32_t, 4>> ConstrainedBoundaryFaces(const HexMesh& m, const mesh::NodeConstraints& c) {
-  std::vector<std::pair<std::array<uint32_t, 4>, uint32_t>> keys;
-  for (uint32_t h = 0; h < m.HexCount(); ++h)
-    for (int f = 0; f < 6; ++f) {
-      std::array<uint32_t, 4> k;
-      bool all = true;
-      for (int i = 0; i < 4; ++i) {
-        k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
-        all = all && c.kind[k[i]] != static_cast<uint8_t>(NodeKind::kFree);
-      }
-      if (!all) continue;
-      std::sort(k.begin(), k.end());
-      keys.push_back({k, 6 * h + f});
-    }
-  std::sort(keys.begin(), keys.end());
-  std::vector<uint32_t> once;
-  for (std::size_t i = 0; i < keys.size();) {
-    std::size_t j = i;
-    while (j < keys.size() && keys[j].first == keys[i].first) ++j;
-    if (j - i == 1) once.push_back(keys[i].second);
-    i = j;
-  }
-  std::sort(once.begin(), once.end());
-  std::vector<std::array<uint32_t, 4>> out;
-  for (uint32_t hf : once) {
-    std::array<uint32_t, 4> q;
-    for (int i = 0; i < 4; ++i) q[i] = m.hexes[8 * (hf / 6) + mesh::kHexFaces[hf % 6][i]];
-    out.push_back(q);
-  }
-  return out;
-}
-
 /** Untangling and smoothing of one mesh (no topology change). */
 ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, const Surface& s,
                           const features::Features& f, const geometry::Bvh& bvh,
@@ -1337,8 +1276,13 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     {
       w.on_boundary.assign(m.NodeCount(), 0);
       w.bq_off.assign(m.NodeCount() + 1, 0);
-      for (const std::array<uint32_t, 4>& f : ConstrainedBoundaryFaces(m, c))
-        for (uint32_t v : f) w.bquads.push_back(v), w.on_boundary[v] = 1, ++w.bq_off[v + 1];
+      // The faces of constrained nodes only: the guard watches nothing else, and sorting
+      // every hex's faces cost 15 % of the 1M-hex benchmark.
+      std::vector<uint8_t> constrained(m.NodeCount());
+      for (std::size_t v = 0; v < m.NodeCount(); ++v)
+        constrained[v] = c.kind[v] != static_cast<uint8_t>(NodeKind::kFree);
+      for (const BoundaryFace& bf : BoundaryFaces(m, constrained))
+        for (uint32_t v : bf.nodes) w.bquads.push_back(v), w.on_boundary[v] = 1, ++w.bq_off[v + 1];
       for (std::size_t v = 0; v < m.NodeCount(); ++v) w.bq_off[v + 1] += w.bq_off[v];
       w.bq_at.resize(w.bquads.size());
       std::vector<uint32_t> fill(w.bq_off.begin(), w.bq_off.end() - 1);
@@ -1478,6 +1422,10 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
                              const geometry::Bvh& bvh, const ImproveOptions& o,
                              const FractionFn& progress) {
   ImproveResult r = ImproveOnce(m, c, s, f, bvh, o, progress);
+  // Reruns hold the progress bar where it is but still honour a cancel.
+  FractionFn hold = nullptr;
+  if (progress) hold = [&progress](double) { return progress(0.9); };
+  auto rerun = [&](const ImproveOptions& opt) { return ImproveOnce(m, c, s, f, bvh, opt, hold); };
   // Untangling first left inverted or degenerate elements: it moved core nodes, and the
   // pulled-back nodes then had no direction that clears every quad under them. Start again
   // with the fit first, on the core as it came, and keep the better of the two.
@@ -1485,10 +1433,7 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
       (r.stats.inverted_after > 0 || r.stats.min_sj_after <= kFoldSj)) {
     ImproveOptions first = o;
     first.fit_first = true;
-    // The rerun holds the progress bar where it is but still honours a cancel.
-    FractionFn hold = nullptr;
-    if (progress) hold = [&progress](double) { return progress(0.9); };
-    ImproveResult r2 = ImproveOnce(m, c, s, f, bvh, first, hold);
+    ImproveResult r2 = rerun(first);
     if (r2.status == Status::kCancelled) return r2;
     const bool better = r2.status == Status::kOk &&
                         (r2.stats.inverted_after < r.stats.inverted_after ||
@@ -1502,14 +1447,12 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
   // The contact guard can hold back a node untangling needs: if elements are still
   // inverted, the stage runs once more without it and the result with fewer is kept.
   if (r.status == Status::kOk && o.contact_guard && r.stats.inverted_after > 0) {
-    FractionFn hold = nullptr;
-    if (progress) hold = [&progress](double) { return progress(0.9); };
     for (const bool first : {false, true}) {  // both orders, as above
       if (r.stats.inverted_after == 0) break;
       ImproveOptions loose = o;
       loose.contact_guard = false;
       loose.fit_first = first;
-      ImproveResult r3 = ImproveOnce(m, c, s, f, bvh, loose, hold);
+      ImproveResult r3 = rerun(loose);
       if (r3.status == Status::kCancelled) return r3;
       if (r3.status == Status::kOk && r3.stats.inverted_after < r.stats.inverted_after) {
         r3.stats.fit_first = first;

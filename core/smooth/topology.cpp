@@ -98,13 +98,20 @@ Vec3 Unit(Vec3 v) {
 
 }  // namespace
 
-std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m) {
+namespace {
+
+std::vector<BoundaryFace> FacesUsedOnce(const HexMesh& m, const std::vector<uint8_t>* on) {
   std::vector<std::pair<std::array<uint32_t, 4>, uint32_t>> keys;
-  keys.reserve(6 * m.HexCount());
+  if (!on) keys.reserve(6 * m.HexCount());
   for (uint32_t h = 0; h < m.HexCount(); ++h)
     for (int f = 0; f < 6; ++f) {
       std::array<uint32_t, 4> k;
-      for (int i = 0; i < 4; ++i) k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
+      bool marked = true;
+      for (int i = 0; i < 4; ++i) {
+        k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
+        marked = marked && (!on || (*on)[k[i]]);
+      }
+      if (!marked) continue;
       std::sort(k.begin(), k.end());
       keys.push_back({k, 6 * h + f});
     }
@@ -126,6 +133,14 @@ std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m) {
     return a.hex != b.hex ? a.hex < b.hex : a.face < b.face;
   });
   return out;
+}
+
+}  // namespace
+
+std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m) { return FacesUsedOnce(m, nullptr); }
+
+std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m, const std::vector<uint8_t>& on) {
+  return FacesUsedOnce(m, &on);
 }
 
 FeatureDefects FindFeatureDefects(const HexMesh& m, const mesh::NodeConstraints& c,

@@ -26,6 +26,9 @@ struct BoundaryFace {
 
 /// Faces used by exactly one hex, in (hex, face) order.
 std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m);
+/// The same, among the faces whose 4 nodes all have `on[v]` set (only those are sorted, so
+/// this costs about the size of the marked part, not the mesh's).
+std::vector<BoundaryFace> BoundaryFaces(const HexMesh& m, const std::vector<uint8_t>& on);
 
 /// The two patterns of the paper, among hexes whose scaled Jacobian is below `max_sj`:
 /// `wrap_hexes`: two boundary faces of the hex share an edge whose two nodes are on one
