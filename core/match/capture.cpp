@@ -62,31 +62,56 @@ struct Work {
   const MatchOptions& o;
   PointGrid grid;
   Capture cap;
+  std::vector<uint8_t> fragment;   ///< #B 1 on a boundary component of < kFragmentNodes nodes
   std::vector<double> dist, cost;  ///< #B scratch (kInf when untouched)
   std::vector<int32_t> prev;       ///< #B scratch
   std::vector<uint32_t> touched;
 };
 
-/** The unclaimed node whose preliminary target is nearest p, preferring valence >=
- *  min_valence, and no farther from p than twice its own edge length (a CV with no node that
- *  close stays unplaced rather than pulling a far node over); -1 when there is none. The
- *  search grows to 16 cells of the point grid. */
+/** The unclaimed node whose preliminary target is nearest p, no farther from p than twice
+ *  its own edge length (a CV with no node that close stays unplaced rather than pulling a
+ *  far node over); -1 when there is none. Preferred in this order: a node of valence >=
+ *  min_valence off a fragment, any node off a fragment, then fragment nodes the same way
+ *  (a CV on a core piece of one or two cells would leave every curve at it without a
+ *  chain: u_block lost 6 of its 24 curves so). The search grows to 16 cells of the point
+ *  grid. */
 int32_t NearestFreeNode(Work& w, const Vec3& p, uint32_t min_valence) {
   for (double r = w.grid.cell; r <= 16 * w.grid.cell; r *= 2) {
-    int32_t best[2] = {-1, -1};
-    double bd[2] = {kInf, kInf};
+    int32_t best[4] = {-1, -1, -1, -1};
+    double bd[4] = {kInf, kInf, kInf, kInf};
     Vec3 lo{p[0] - r, p[1] - r, p[2] - r}, hi{p[0] + r, p[1] + r, p[2] + r};
     VisitBox(w.grid, lo, hi, [&](uint32_t v) {
       if (w.cap.kind[v] != static_cast<uint8_t>(NodeKind::kFree)) return;
       double d = Length(Sub(w.prelim[v], p));
       if (d > 2 * w.g.h[v]) return;
-      int k = w.g.adj_off[v + 1] - w.g.adj_off[v] >= min_valence ? 0 : 1;
+      int k = (w.g.adj_off[v + 1] - w.g.adj_off[v] >= min_valence ? 0 : 1) + 2 * w.fragment[v];
       if (d < bd[k] || (d == bd[k] && static_cast<int32_t>(v) < best[k])) bd[k] = d, best[k] = v;
     });
     if (best[0] >= 0 && bd[0] <= r) return best[0];
-    if (r * 2 > 16 * w.grid.cell) return best[0] >= 0 ? best[0] : best[1];
+    if (r * 2 > 16 * w.grid.cell)
+      for (int32_t b : best)
+        if (b >= 0) return b;
   }
   return -1;
+}
+
+/** Marks the nodes of boundary components with fewer than kFragmentNodes nodes. */
+std::vector<uint8_t> Fragments(const BoundaryGraph& g) {
+  constexpr std::size_t kFragmentNodes = 64;
+  std::vector<int32_t> comp(g.NodeCount(), -1);
+  std::vector<uint8_t> fragment(g.NodeCount(), 0);
+  std::vector<uint32_t> members;
+  for (uint32_t seed = 0; seed < g.NodeCount(); ++seed) {
+    if (comp[seed] >= 0) continue;
+    members.assign(1, seed);
+    comp[seed] = static_cast<int32_t>(seed);
+    for (std::size_t i = 0; i < members.size(); ++i)
+      for (uint32_t e = g.adj_off[members[i]]; e < g.adj_off[members[i] + 1]; ++e)
+        if (comp[g.adj[e]] < 0) comp[g.adj[e]] = static_cast<int32_t>(seed), members.push_back(g.adj[e]);
+    if (members.size() < kFragmentNodes)
+      for (uint32_t v : members) fragment[v] = 1;
+  }
+  return fragment;
 }
 
 /** Curves ending at each CV (a closed curve through it counts twice). */
@@ -297,7 +322,7 @@ double MedianEdge(const BoundaryGraph& g) {
 
 Capture CaptureFeatures(const BoundaryGraph& g, const Surface& s, const features::Features& f,
                         const std::vector<Vec3>& prelim, const MatchOptions& o) {
-  Work w{g, prelim, o, BuildPointGrid(prelim, MedianEdge(g)), {}, {}, {}, {}, {}};
+  Work w{g, prelim, o, BuildPointGrid(prelim, MedianEdge(g)), {}, Fragments(g), {}, {}, {}, {}};
   std::size_t n = g.NodeCount();
   w.cap.kind.assign(n, static_cast<uint8_t>(NodeKind::kFree));
   w.cap.id.assign(n, 0);

@@ -319,6 +319,54 @@ TEST(MatchTest, LBlockCapturesTheReentrantEdge) {
   EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
 }
 
+TEST(MatchTest, CornerGoesToTheMainCoreNotToAOneCellFragment) {
+  // A thin part can leave a one-cell core piece near a CV, closer to it than the main core.
+  // Placing the CV there would leave all three curves at that corner without a chain
+  // (u_block lost 6 of its 24 curves so).
+  auto c = std::make_unique<Case>();
+  c->s = testing::Box({0.013, 0.021, 0.017}, {1.007, 0.993, 1.011});
+  testing::FinishSurface(&c->s);
+  c->bvh = std::make_unique<geometry::Bvh>(c->s);
+  c->f = features::IdentifyFeatures(c->s, {});
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), 0.25), 1);
+  mesh::CoreResult cr = mesh::ExtractCore(g, c->s, *c->bvh);
+  ASSERT_EQ(cr.status, Status::kOk) << cr.message;
+  c->core = std::move(cr.mesh);
+  double lo[3] = {1e300, 1e300, 1e300};
+  for (std::size_t v = 0; v < c->core.NodeCount(); ++v)
+    for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], c->core.positions[3 * v + d]);
+  // One hex in the gap between the core's low corner and the box's (0.013, 0.021, 0.017).
+  const double a[3] = {0.019, 0.027, 0.023};
+  ASSERT_LT(a[0] + 0.03, lo[0]);
+  const uint32_t base = static_cast<uint32_t>(c->core.NodeCount());
+  for (int k = 0; k < 8; ++k) {
+    int x = (k == 1 || k == 2 || k == 5 || k == 6), y = (k == 2 || k == 3 || k == 6 || k == 7), z = k >= 4;
+    c->core.positions.insert(c->core.positions.end(), {a[0] + 0.03 * x, a[1] + 0.03 * y, a[2] + 0.03 * z});
+    c->core.hexes.push_back(base + k);
+  }
+  c->core.level.push_back(c->core.level.front());
+  c->core.origin.push_back(c->core.origin.front());
+  if (!c->core.templ.empty()) c->core.templ.push_back(0);
+  c->r = MatchBoundary(c->core, c->s, c->f, *c->bvh);
+  ASSERT_EQ(c->r.status, Status::kOk) << c->r.message;
+  ExpectStructure(*c);
+  EXPECT_EQ(c->r.stats.cv_placed, 8u);
+  EXPECT_EQ(c->r.stats.cl_chains, 12u);
+  const HexMesh& m = c->r.mesh;  // no hex on the fragment (its core hex and its 6 buffer hexes) holds a CV
+  std::size_t on_fragment = 0;
+  for (std::size_t h = 0; h < m.HexCount(); ++h) {
+    bool fragment = false, corner = false;
+    for (int k = 0; k < 8; ++k) {
+      uint32_t v = m.hexes[8 * h + k];
+      fragment = fragment || (v >= base && v < base + 8);
+      corner = corner || c->r.constraints.kind[v] == static_cast<uint8_t>(NodeKind::kCorner);
+    }
+    on_fragment += fragment;
+    EXPECT_FALSE(fragment && corner) << "hex " << h;
+  }
+  EXPECT_EQ(on_fragment, 7u);
+}
+
 TEST(MatchTest, MixedLevelCoreFromTheConformingAdaptiveGrid) {
   auto c = std::make_unique<Case>();
   c->s = testing::Box({0.013, 0.021, 0.017}, {2.007, 1.993, 2.011});
