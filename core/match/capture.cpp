@@ -303,6 +303,56 @@ bool TraceCurve(Work& w, const Surface& s, const features::Features& f, uint32_t
   return ok;
 }
 
+/** Frees the nodes and chain edges of the curves marked in `drop` (CV nodes stay). */
+void Unclaim(Capture& cap, const std::vector<uint8_t>& drop) {
+  for (std::size_t v = 0; v < cap.kind.size(); ++v)
+    if (cap.kind[v] == static_cast<uint8_t>(NodeKind::kCurve) && drop[cap.id[v]])
+      cap.kind[v] = static_cast<uint8_t>(NodeKind::kFree), cap.id[v] = 0, cap.point[v] = Vec3{0, 0, 0};
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < cap.chain_edges.size(); ++i)
+    if (!drop[cap.chain_curve[i]])
+      cap.chain_edges[k] = cap.chain_edges[i], cap.chain_curve[k++] = cap.chain_curve[i];
+  cap.chain_edges.resize(k);
+  cap.chain_curve.resize(k);
+}
+
+/** Rip-up and retry. A curve without a chain is often walled off by the chains of curves
+ *  traced before it (anchor, joint). For each such curve, the curves with chain nodes within
+ *  4 edge lengths of it are unclaimed, it is traced first and they after it, and the result
+ *  is kept only when more of these curves have chains than before. */
+void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::vector<uint8_t>& ok) {
+  const std::size_t nc = f.CurveCount();
+  std::vector<uint8_t> drop(nc, 0);
+  for (uint32_t c = 0; c < nc; ++c) {
+    if (ok[c]) continue;
+    std::vector<Vec3> q;
+    for (uint32_t i = f.curve_offsets[c]; i < f.curve_offsets[c + 1]; ++i)
+      q.push_back(geometry::Point(s, f.curve_vertices[i]));
+    ResetScratch(w);
+    CurveDistances(w, q, 8 * w.grid.cell);
+    std::vector<uint32_t> redo = {c};
+    for (uint32_t v : w.touched)
+      if (w.cap.kind[v] == static_cast<uint8_t>(NodeKind::kCurve) && w.dist[v] <= 4 * w.g.h[v])
+        redo.push_back(w.cap.id[v]);
+    ResetScratch(w);
+    std::sort(redo.begin() + 1, redo.end());
+    redo.erase(std::unique(redo.begin() + 1, redo.end()), redo.end());
+    redo.erase(std::remove(redo.begin() + 1, redo.end(), c), redo.end());
+    if (redo.size() == 1) continue;  // nothing walls it off: tracing it again would fail again
+    std::size_t before = 0, after = 0;
+    for (uint32_t b : redo) before += ok[b], drop[b] = 1;
+    Capture saved = w.cap;
+    Unclaim(w.cap, drop);
+    std::vector<uint8_t> now(redo.size(), 0);
+    for (std::size_t i = 0; i < redo.size(); ++i) after += now[i] = TraceCurve(w, s, f, redo[i]);
+    for (uint32_t b : redo) drop[b] = 0;
+    if (after > before)
+      for (std::size_t i = 0; i < redo.size(); ++i) ok[redo[i]] = now[i];
+    else
+      w.cap = std::move(saved);
+  }
+}
+
 /** Sorts the chain edges by key (with their curves); chains never share an edge. */
 void SortChainEdges(Capture& cap) {
   std::vector<std::pair<uint64_t, uint32_t>> e(cap.chain_edges.size());
@@ -331,9 +381,12 @@ Capture CaptureFeatures(const BoundaryGraph& g, const Surface& s, const features
   w.cost.assign(n, kInf);
   w.prev.assign(n, -1);
   PlaceCorners(w, s, f);
+  std::vector<uint8_t> ok(f.CurveCount(), 0);
+  for (uint32_t c = 0; c < f.CurveCount(); ++c) ok[c] = TraceCurve(w, s, f, c);
+  if (o.retry_chains) RetryFailed(w, s, f, ok);
   std::vector<uint32_t> failed;
   for (uint32_t c = 0; c < f.CurveCount(); ++c) {
-    if (TraceCurve(w, s, f, c))
+    if (ok[c])
       ++w.cap.chains_ok;
     else
       failed.push_back(c);

@@ -31,6 +31,9 @@ struct MatchOptions {
   /// Weight of the squared distance to the curve (in local edge lengths) in the edge cost
   /// of the chain search: cost = |e| * (1 + curve_weight * (d / h)^2).
   double curve_weight = 20.0;
+  /// Rip-up and retry for curves left without a chain: the chains near one are traced
+  /// again after it, kept when more curves get chains (capture.cpp).
+  bool retry_chains = true;
   /// Rounds of the fold repair (relaxing targets within their patch, then re-projecting).
   int repair_rounds = 16;
 };

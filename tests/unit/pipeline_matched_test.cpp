@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -232,6 +233,27 @@ TEST(PipelineMatched, NoBufferColumnIsStretchedFarBeyondTheSurface) {
   std::printf("mech_test: %zu buffer column sides, %zu longer than 10 edge lengths, longest %.2f\n", columns, far, worst);
   EXPECT_GT(columns, 0u);
   EXPECT_EQ(far, 0u);
+}
+
+/** The integer after "key": in the report's "section" object (-1 when absent). */
+long long ReportInt(const std::string& json, const std::string& section, const std::string& key) {
+  std::size_t at = json.find("\"" + section + "\":{");
+  if (at == std::string::npos) return -1;
+  at = json.find("\"" + key + "\":", at);
+  return at == std::string::npos ? -1 : std::atoll(json.c_str() + at + key.size() + 3);
+}
+
+// In the order curves are traced, the chains of earlier curves can wall a later one off
+// from its CV: on anchor 2 of its 32 curves (and on pinion 2 of 122) got no chain until the
+// capture ripped up the chains near a failed curve and traced it first.
+TEST(PipelineMatched, AnchorEveryFeatureCurveGetsAChain) {
+  Pipeline p;
+  RunExperimental("anchor.stl", Stage::kMatched, &p);
+  const std::string report = p.ReportJson();
+  const long long curves = ReportInt(report, "matching", "curves");
+  EXPECT_EQ(curves, 32);
+  EXPECT_EQ(ReportInt(report, "matching", "cl_chains"), curves);
+  EXPECT_EQ(ReportInt(report, "matching", "cv_placed"), ReportInt(report, "matching", "cv_total"));
 }
 
 // Two sheets of the boundary on each other (a boundary node on a boundary quad it does not
