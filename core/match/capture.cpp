@@ -59,6 +59,7 @@ double PolylineLength(const std::vector<Vec3>& q) {
 struct Work {
   const BoundaryGraph& g;
   const std::vector<Vec3>& prelim;
+  const std::vector<int32_t>& vote;  ///< #Q SF of each quad's centroid target (QuadVotes)
   const MatchOptions& o;
   PointGrid grid;
   Capture cap;
@@ -316,13 +317,38 @@ void Unclaim(Capture& cap, const std::vector<uint8_t>& drop) {
   cap.chain_curve.resize(k);
 }
 
+/** True when curves c and d end at a common vertex (a CV). */
+bool SharesEnd(const features::Features& f, uint32_t c, uint32_t d) {
+  const uint32_t ec[2] = {f.curve_vertices[f.curve_offsets[c]], f.curve_vertices[f.curve_offsets[c + 1] - 1]};
+  const uint32_t ed[2] = {f.curve_vertices[f.curve_offsets[d]], f.curve_vertices[f.curve_offsets[d + 1] - 1]};
+  for (uint32_t x : ec)
+    for (uint32_t y : ed)
+      if (x == y) return true;
+  return false;
+}
+
+/** Quads the patch labelling would send onto another SF than their own with the chains
+ *  found so far (LabelComponents). */
+std::size_t Disagreeing(const Work& w) {
+  std::vector<uint64_t> edges = w.cap.chain_edges;
+  std::sort(edges.begin(), edges.end());
+  return LabelComponents(w.g, edges, w.vote, nullptr);
+}
+
 /** Rip-up and retry. A curve without a chain is often walled off by the chains of curves
  *  traced before it (anchor, joint). For each such curve, the curves with chain nodes within
- *  4 edge lengths of it are unclaimed, it is traced first and they after it, and the result
- *  is kept only when more of these curves have chains than before. */
+ *  4 edge lengths of it are unclaimed, it is traced first (with the failed curves sharing a
+ *  CV with it) and they after it. The result is kept only when the curves with chains are
+ *  longer in total than before and no more quads would be projected onto another SF than
+ *  their own: on mech_test, trading one short curve's chain for another's merged the top
+ *  face with a boss's wall, and 1,900 buffer hexes folded. */
 void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::vector<uint8_t>& ok) {
   const std::size_t nc = f.CurveCount();
   std::vector<uint8_t> drop(nc, 0);
+  std::vector<double> length(nc, 0);
+  for (uint32_t c = 0; c < nc; ++c)
+    for (uint32_t i = f.curve_offsets[c]; i + 1 < f.curve_offsets[c + 1]; ++i)
+      length[c] += Length(Sub(geometry::Point(s, f.curve_vertices[i + 1]), geometry::Point(s, f.curve_vertices[i])));
   for (uint32_t c = 0; c < nc; ++c) {
     if (ok[c]) continue;
     std::vector<Vec3> q;
@@ -330,23 +356,38 @@ void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::ve
       q.push_back(geometry::Point(s, f.curve_vertices[i]));
     ResetScratch(w);
     CurveDistances(w, q, 8 * w.grid.cell);
-    std::vector<uint32_t> redo = {c};
+    std::vector<uint32_t> blockers, partners;
     for (uint32_t v : w.touched)
       if (w.cap.kind[v] == static_cast<uint8_t>(NodeKind::kCurve) && w.dist[v] <= 4 * w.g.h[v])
-        redo.push_back(w.cap.id[v]);
+        blockers.push_back(w.cap.id[v]);
     ResetScratch(w);
-    std::sort(redo.begin() + 1, redo.end());
-    redo.erase(std::unique(redo.begin() + 1, redo.end()), redo.end());
-    redo.erase(std::remove(redo.begin() + 1, redo.end(), c), redo.end());
-    if (redo.size() == 1) continue;  // nothing walls it off: tracing it again would fail again
-    std::size_t before = 0, after = 0;
-    for (uint32_t b : redo) before += ok[b], drop[b] = 1;
+    // Failed curves sharing a CV with c are traced right after it: joint's curves 15 and 16
+    // both end at CV 9, three of whose four neighbours curve 13 took.
+    for (uint32_t d = 0; d < nc; ++d)
+      if (d != c && !ok[d] && SharesEnd(f, c, d)) partners.push_back(d);
+    std::sort(blockers.begin(), blockers.end());
+    blockers.erase(std::unique(blockers.begin(), blockers.end()), blockers.end());
+    blockers.erase(std::remove_if(blockers.begin(), blockers.end(),
+                                  [&](uint32_t b) {
+                                    return b == c || std::find(partners.begin(), partners.end(), b) != partners.end();
+                                  }),
+                   blockers.end());
+    if (blockers.empty()) continue;  // nothing walls it off: tracing it again would fail again
+    std::vector<uint32_t> redo = {c};
+    redo.insert(redo.end(), partners.begin(), partners.end());
+    redo.insert(redo.end(), blockers.begin(), blockers.end());
+    double before = 0, after = 0;
+    for (uint32_t b : redo) before += ok[b] ? length[b] : 0, drop[b] = 1;
     Capture saved = w.cap;
+    const std::size_t disagree = Disagreeing(w);
     Unclaim(w.cap, drop);
     std::vector<uint8_t> now(redo.size(), 0);
-    for (std::size_t i = 0; i < redo.size(); ++i) after += now[i] = TraceCurve(w, s, f, redo[i]);
+    for (std::size_t i = 0; i < redo.size(); ++i)
+      if ((now[i] = TraceCurve(w, s, f, redo[i]))) after += length[redo[i]];
     for (uint32_t b : redo) drop[b] = 0;
-    if (after > before)
+    // A few quads either way are the rerouted chains; a merged patch is hundreds.
+    const double slack = std::max(8.0, 0.02 * static_cast<double>(disagree));
+    if (after > before * (1 + 1e-9) && static_cast<double>(Disagreeing(w)) <= static_cast<double>(disagree) + slack)
       for (std::size_t i = 0; i < redo.size(); ++i) ok[redo[i]] = now[i];
     else
       w.cap = std::move(saved);
@@ -371,8 +412,9 @@ double MedianEdge(const BoundaryGraph& g) {
 }  // namespace
 
 Capture CaptureFeatures(const BoundaryGraph& g, const Surface& s, const features::Features& f,
-                        const std::vector<Vec3>& prelim, const MatchOptions& o) {
-  Work w{g, prelim, o, BuildPointGrid(prelim, MedianEdge(g)), {}, Fragments(g), {}, {}, {}, {}};
+                        const std::vector<Vec3>& prelim, const std::vector<int32_t>& vote,
+                        const MatchOptions& o) {
+  Work w{g, prelim, vote, o, BuildPointGrid(prelim, MedianEdge(g)), {}, Fragments(g), {}, {}, {}, {}};
   std::size_t n = g.NodeCount();
   w.cap.kind.assign(n, static_cast<uint8_t>(NodeKind::kFree));
   w.cap.id.assign(n, 0);

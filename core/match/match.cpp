@@ -45,26 +45,31 @@ std::vector<Target> PreliminaryTargets(const BoundaryGraph& g, const Surface& s,
   return t;
 }
 
-bool IsChainEdge(const Capture& cap, uint32_t a, uint32_t b) {
-  return std::binary_search(cap.chain_edges.begin(), cap.chain_edges.end(), internal::EdgeKey(a, b));
-}
+}  // namespace
 
-/** Quad components cut by the chain edges, each labelled with the SF most of its quads'
- *  centroid targets fall on; label[q] = that SF, or -1 when the vote is unclear. */
-std::vector<int32_t> PatchLabels(const BoundaryGraph& g, const Capture& cap,
-                                 const std::vector<Target>& pre, const Surface& s,
-                                 const features::Features& f, const geometry::Bvh& bvh) {
-  std::size_t nq = g.QuadCount();
-  std::vector<int32_t> vote(nq, -1), comp(nq, -1);
-  for (std::size_t q = 0; q < nq; ++q) {
+namespace internal {
+
+std::vector<int32_t> QuadVotes(const BoundaryGraph& g, const std::vector<Vec3>& pre,
+                               const features::Features& f, const geometry::Bvh& bvh) {
+  std::vector<int32_t> vote(g.QuadCount(), -1);
+  for (std::size_t q = 0; q < g.QuadCount(); ++q) {
     Vec3 c{0, 0, 0};
     for (int k = 0; k < 4; ++k)
-      for (int d = 0; d < 3; ++d) c[d] += 0.25 * pre[g.quads[4 * q + k]].point[d];
+      for (int d = 0; d < 3; ++d) c[d] += 0.25 * pre[g.quads[4 * q + k]][d];
     geometry::ClosestHit h = bvh.Closest(c);
     if (h.triangle >= 0) vote[q] = static_cast<int32_t>(f.surface_id[h.triangle]);
   }
-  std::vector<int32_t> label(nq, -1);
+  return vote;
+}
+
+std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>& chain_edges,
+                            const std::vector<int32_t>& vote, std::vector<int32_t>* label) {
+  const std::size_t nq = g.QuadCount();
+  std::vector<int32_t> comp(nq, -1);
+  if (label) label->assign(nq, -1);
+  std::size_t disagree = 0;
   std::vector<uint32_t> stack, members;
+  std::vector<int32_t> votes;
   for (std::size_t seed = 0; seed < nq; ++seed) {
     if (comp[seed] >= 0) continue;
     members.clear();
@@ -76,28 +81,34 @@ std::vector<int32_t> PatchLabels(const BoundaryGraph& g, const Capture& cap,
       members.push_back(q);
       for (int k = 0; k < 4; ++k) {
         uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
-        if (IsChainEdge(cap, a, b)) continue;
-        int64_t o = internal::QuadAcross(g, q, a, b);
+        if (std::binary_search(chain_edges.begin(), chain_edges.end(), EdgeKey(a, b))) continue;
+        int64_t o = QuadAcross(g, q, a, b);
         if (o >= 0 && comp[o] < 0) comp[o] = static_cast<int32_t>(seed), stack.push_back(static_cast<uint32_t>(o));
       }
     }
-    std::vector<int32_t> votes;
+    votes.clear();
     for (uint32_t q : members) votes.push_back(vote[q]);
     std::sort(votes.begin(), votes.end());
     int32_t best = -1;
-    std::size_t best_n = 0;
+    std::size_t best_n = 0, voting = 0;
     for (std::size_t i = 0; i < votes.size();) {
       std::size_t j = i;
       while (j < votes.size() && votes[j] == votes[i]) ++j;
+      if (votes[i] >= 0) voting += j - i;
       if (votes[i] >= 0 && j - i > best_n) best = votes[i], best_n = j - i;
       i = j;
     }
+    disagree += voting - best_n;
     if (best_n < kCleanShare * members.size()) best = -1;
-    for (uint32_t q : members) label[q] = best;
+    if (label)
+      for (uint32_t q : members) (*label)[q] = best;
   }
-  (void)s;
-  return label;
+  return disagree;
 }
+
+}  // namespace internal
+
+namespace {
 
 /** The SF every quad at node v lies on, or -1 when they disagree or are unclear. */
 int32_t NodePatch(const BoundaryGraph& g, const std::vector<int32_t>& label, uint32_t v) {
@@ -213,7 +224,8 @@ MatchResult Match(const HexMesh& core, const Surface& s, const features::Feature
   if (cancelled(0.3)) return Fail(Status::kCancelled, "cancelled");
   std::vector<internal::Vec3> pre_points(pre.size());
   for (std::size_t i = 0; i < pre.size(); ++i) pre_points[i] = pre[i].point;
-  Capture cap = internal::CaptureFeatures(g, s, f, pre_points, o);
+  const std::vector<int32_t> vote = internal::QuadVotes(g, pre_points, f, bvh);
+  Capture cap = internal::CaptureFeatures(g, s, f, pre_points, vote, o);
   if (cancelled(0.6)) return Fail(Status::kCancelled, "cancelled");
   r.stats.cv_total = f.corners.size();
   r.stats.cv_placed = std::count_if(cap.corner_node.begin(), cap.corner_node.end(), [](int32_t v) { return v >= 0; });
@@ -226,7 +238,8 @@ MatchResult Match(const HexMesh& core, const Surface& s, const features::Feature
   if (r.stats.cv_placed < r.stats.cv_total)
     r.warnings.push_back({"match_cv_unplaced", std::to_string(r.stats.cv_total - r.stats.cv_placed) +
                                                    " feature corners (CV) got no mesh node"});
-  std::vector<int32_t> label = PatchLabels(g, cap, pre, s, f, bvh);
+  std::vector<int32_t> label;
+  internal::LabelComponents(g, cap.chain_edges, vote, &label);
   internal::PatchIndex patches = internal::MakePatchIndex(s, f);
   std::vector<Target> t = FinalTargets(g, cap, label, pre, s, f, patches, o, &r.stats);
   if (cancelled(0.8)) return Fail(Status::kCancelled, "cancelled");

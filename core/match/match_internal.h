@@ -90,7 +90,21 @@ struct Capture {
 /** Places CV on nodes and CL on chains (paper 2.4 with GAO-C's order). `prelim` gives each
  *  boundary node's unrestricted target on the surface (guides the search). */
 Capture CaptureFeatures(const BoundaryGraph& g, const Surface& s, const features::Features& f,
-                        const std::vector<Vec3>& prelim, const MatchOptions& o);
+                        const std::vector<Vec3>& prelim, const std::vector<int32_t>& vote,
+                        const MatchOptions& o);
+
+/** The SF each boundary quad's centroid target falls on (from the preliminary targets),
+ *  or -1. */
+std::vector<int32_t> QuadVotes(const BoundaryGraph& g, const std::vector<Vec3>& prelim,
+                               const features::Features& f, const geometry::Bvh& bvh);
+
+/** Quad components cut by the chain edges (sorted EdgeKeys), each labelled with the SF most
+ *  of its quads vote for (label[q]; -1 when under half of them do). Returns the number of
+ *  voting quads whose vote differs from their component's majority: quads that would be
+ *  projected onto another SF than their own, where a missing chain merged two patches.
+ *  `label` may be null. */
+std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>& chain_edges,
+                            const std::vector<int32_t>& vote, std::vector<int32_t>* label);
 
 /** Smallest corner Jacobian determinant of the buffer hex on quad q (core quad below,
  *  targets above). */

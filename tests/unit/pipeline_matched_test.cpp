@@ -256,6 +256,28 @@ TEST(PipelineMatched, AnchorEveryFeatureCurveGetsAChain) {
   EXPECT_EQ(ReportInt(report, "matching", "cv_placed"), ReportInt(report, "matching", "cv_total"));
 }
 
+// Joint's curves 15 and 16 both end at CV 9, three of whose four neighbours curve 13's chain
+// took: retried together (and 13 after them) two of the three get chains, 21 of 22.
+TEST(PipelineMatched, JointCurvesSharingABlockedCornerAreRetriedTogether) {
+  Pipeline p;
+  RunExperimental("joint.stl", Stage::kMatched, &p);
+  const std::string report = p.ReportJson();
+  EXPECT_EQ(ReportInt(report, "matching", "curves"), 22);
+  EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 21);
+}
+
+// A retry that trades one chain for others can merge two patches where it drops one: on
+// mech_test, trading a 3.8-long curve's chain for two others put the top face and a boss's
+// wall in one patch, 2,008 quads voted for another SF than their patch's and 1,868 buffer
+// hexes stayed folded (594 without that trade). Such a retry is undone.
+TEST(PipelineMatched, MechTestChainRetriesMergeNoPatches) {
+  Pipeline p;
+  RunExperimental("mech_test.stl", Stage::kMatched, &p);
+  const std::string report = p.ReportJson();
+  EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 52);
+  EXPECT_LT(ReportInt(report, "matching", "unrepaired_folds"), 900);
+}
+
 // Two sheets of the boundary on each other (a boundary node on a boundary quad it does not
 // belong to: the judge's "hanging node on a face"): u_block's and dragknob's final meshes
 // each had 2 such nodes (every element positive, the boundary overlapping itself). The
