@@ -35,6 +35,10 @@ MatchResult Fail(Status st, std::string message) {
 }
 
 constexpr double kCleanShare = 0.5;  ///< a patch whose quads vote less than this for its SF is unclear
+/// A connected group of quads in a patch voting for another SF keeps that SF when it has at
+/// least kMinGroup quads and kGroupShare of the patch's.
+constexpr std::size_t kMinGroup = 16;
+constexpr double kGroupShare = 0.05;
 
 /** Every boundary node's unrestricted target (whole surface). */
 std::vector<Target> PreliminaryTargets(const BoundaryGraph& g, const Surface& s,
@@ -66,6 +70,7 @@ std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>&
                             const std::vector<int32_t>& vote, std::vector<int32_t>* label) {
   const std::size_t nq = g.QuadCount();
   std::vector<int32_t> comp(nq, -1);
+  std::vector<uint8_t> group(label ? nq : 0, 0);
   if (label) label->assign(nq, -1);
   std::size_t disagree = 0;
   std::vector<uint32_t> stack, members;
@@ -100,8 +105,32 @@ std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>&
     }
     disagree += voting - best_n;
     if (best_n < kCleanShare * members.size()) best = -1;
-    if (label)
-      for (uint32_t q : members) (*label)[q] = best;
+    if (!label) continue;
+    for (uint32_t q : members) (*label)[q] = best;
+    if (voting == best_n) continue;
+    // A large connected group voting for one other SF is a patch merged in where a curve got
+    // no chain (joint: 197 of 798 quads): it keeps its own SF instead of being sent onto the
+    // majority's (quads with nodes in both then project onto the whole surface).
+    const std::size_t min_group = std::max<std::size_t>(kMinGroup, kGroupShare * members.size());
+    for (uint32_t q0 : members) {
+      if (vote[q0] < 0 || vote[q0] == best || (*label)[q0] != best || group[q0]) continue;
+      stack.assign(1, q0);
+      group[q0] = 1;
+      std::vector<uint32_t> in_group;
+      while (!stack.empty()) {
+        uint32_t q = stack.back();
+        stack.pop_back();
+        in_group.push_back(q);
+        for (int k = 0; k < 4; ++k) {
+          uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
+          if (std::binary_search(chain_edges.begin(), chain_edges.end(), EdgeKey(a, b))) continue;
+          int64_t o = QuadAcross(g, q, a, b);
+          if (o >= 0 && !group[o] && vote[o] == vote[q0]) group[o] = 1, stack.push_back(static_cast<uint32_t>(o));
+        }
+      }
+      if (in_group.size() >= min_group)
+        for (uint32_t q : in_group) (*label)[q] = vote[q0];
+    }
   }
   return disagree;
 }

@@ -19,6 +19,7 @@
 #include "core/grid/refine.h"
 #include "core/mesh/conforming.h"
 #include "core/match/match.h"
+#include "core/match/match_internal.h"
 #include "core/mesh/core_mesh.h"
 #include "core/mesh/hex_topology.h"
 #include "core/mesh/node_constraints.h"
@@ -399,6 +400,51 @@ TEST(MatchTest, MixedLevelCoreFromTheConformingAdaptiveGrid) {
   double v = 1.994 * 1.972 * 1.994;
   EXPECT_NEAR(BoundaryVolume(c->r.mesh), v, 1e-9 * v);
   EXPECT_EQ(c->r.stats.unrepaired_folds, FoldedBufferHexes(*c));
+}
+
+TEST(MatchTest, PatchMergedWhereAChainIsMissingKeepsItsOwnSurface) {
+  // An 8 x 8 x 1 slab of hexes. Its quads vote for SF 0 (top), 1 (bottom) and 2 (the sides),
+  // one top quad votes for SF 3, and only the bottom's rim is a chain: top and sides form
+  // one patch. The 32 side quads, a connected group, keep SF 2; the single quad follows the
+  // patch's majority (SF 0).
+  HexMesh m;
+  auto node = [](int i, int j, int k) { return static_cast<uint32_t>((k * 9 + j) * 9 + i); };
+  for (int k = 0; k < 2; ++k)
+    for (int j = 0; j < 9; ++j)
+      for (int i = 0; i < 9; ++i) m.positions.insert(m.positions.end(), {double(i), double(j), double(k)});
+  for (int j = 0; j < 8; ++j)
+    for (int i = 0; i < 8; ++i) {
+      for (int k = 0; k < 2; ++k)
+        m.hexes.insert(m.hexes.end(), {node(i, j, k), node(i + 1, j, k), node(i + 1, j + 1, k), node(i, j + 1, k)});
+      m.level.push_back(0);
+      m.origin.push_back(static_cast<uint8_t>(HexOrigin::kCore));
+    }
+  internal::BoundaryGraph g = internal::BuildBoundaryGraph(m, 0);
+  ASSERT_EQ(g.QuadCount(), 64u + 64u + 32u);
+  std::vector<int32_t> vote(g.QuadCount());
+  std::vector<uint64_t> chains;
+  int32_t odd = -1;
+  for (uint32_t q = 0; q < g.QuadCount(); ++q) {
+    double z = 0, x = 0, y = 0;
+    for (int k = 0; k < 4; ++k) z += g.pos[g.quads[4 * q + k]][2] / 4, x += g.pos[g.quads[4 * q + k]][0] / 4, y += g.pos[g.quads[4 * q + k]][1] / 4;
+    vote[q] = z == 1 ? 0 : z == 0 ? 1 : 2;
+    if (z == 1 && odd < 0 && x > 3 && y > 3) vote[q] = 3, odd = static_cast<int32_t>(q);
+    for (int k = 0; k < 4 && vote[q] == 1; ++k) {
+      uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
+      bool rim = [&](const Vec3& p, const Vec3& r) {
+        auto edge = [](double c) { return c == 0 || c == 8; };
+        return (p[0] == r[0] && edge(p[0])) || (p[1] == r[1] && edge(p[1]));
+      }(g.pos[a], g.pos[b]);
+      if (rim) chains.push_back(internal::EdgeKey(a, b));
+    }
+  }
+  std::sort(chains.begin(), chains.end());
+  ASSERT_EQ(chains.size(), 32u);
+  std::vector<int32_t> label;
+  const std::size_t disagree = internal::LabelComponents(g, chains, vote, &label);
+  EXPECT_EQ(disagree, 33u);  // the side quads and the odd one, against the majority SF 0
+  for (uint32_t q = 0; q < g.QuadCount(); ++q)
+    EXPECT_EQ(label[q], static_cast<int32_t>(q) == odd ? 0 : vote[q]) << "quad " << q;
 }
 
 TEST(MatchTest, BadInputGivesAStatusNotACrash) {
