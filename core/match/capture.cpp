@@ -247,6 +247,19 @@ void ClaimChain(Work& w, const std::vector<uint32_t>& path, const std::vector<Ve
   }
 }
 
+/** True when the chain's nodes would sit closer along the curve than kMinSpacing of their
+ *  edge length: a curve much shorter than the mesh edges gets a chain of two or more edges
+ *  squeezed onto it, and the quads along it fold. Such a curve is left to the surface
+ *  projection. */
+bool Crowded(const Work& w, const std::vector<uint32_t>& path, const std::vector<Vec3>& q) {
+  constexpr double kMinSpacing = 0.25;
+  if (path.size() <= 2) return false;
+  double h = 0;
+  for (uint32_t v : path) h += w.g.h[v];
+  h /= static_cast<double>(path.size());
+  return PolylineLength(q) / static_cast<double>(path.size() - 1) < kMinSpacing * h;
+}
+
 /** Finds and claims the chain of one curve piece between nodes s and t; false if none. */
 bool TracePiece(Work& w, const std::vector<Vec3>& q, uint32_t s, uint32_t t, uint32_t c) {
   double r = 2 * std::max(w.g.h[s], w.g.h[t]);
@@ -258,6 +271,7 @@ bool TracePiece(Work& w, const std::vector<Vec3>& q, uint32_t s, uint32_t t, uin
     std::vector<uint32_t> path = ShortestChain(w, s, t);
     if (!path.empty()) {
       Shortcut(w.g, path);
+      if (Crowded(w, path, q)) break;
       ClaimChain(w, path, q, c);
       ResetScratch(w);
       return true;

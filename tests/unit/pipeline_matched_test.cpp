@@ -266,6 +266,16 @@ TEST(PipelineMatched, JointCurvesSharingABlockedCornerAreRetriedTogether) {
   EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 21);
 }
 
+// Homer's features include curves far shorter than its mesh edges. A chain of two or more
+// edges squeezed onto one folds the quads along it: with such chains refused (each edge
+// must cover at least a quarter of an edge length of curve), 296 buffer hexes stay folded
+// after the repair instead of 411.
+TEST(PipelineMatched, HomerGetsNoChainSqueezedOntoAShortCurve) {
+  Pipeline p;
+  RunExperimental("homer.stl", Stage::kMatched, &p);
+  EXPECT_LT(ReportInt(p.ReportJson(), "matching", "unrepaired_folds"), 350);
+}
+
 // A retry that trades one chain for others can merge two patches where it drops one: on
 // mech_test, trading a 3.8-long curve's chain for two others put the top face and a boss's
 // wall in one patch, 2,008 quads voted for another SF than their patch's and 1,868 buffer
@@ -274,7 +284,7 @@ TEST(PipelineMatched, MechTestChainRetriesMergeNoPatches) {
   Pipeline p;
   RunExperimental("mech_test.stl", Stage::kMatched, &p);
   const std::string report = p.ReportJson();
-  EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 52);
+  EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 51);
   EXPECT_LT(ReportInt(report, "matching", "unrepaired_folds"), 900);
 }
 
