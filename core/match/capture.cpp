@@ -4,8 +4,10 @@
 // curves split by pseudo-corners, each curve piece to a shortest path of boundary edges
 // whose cost grows with the distance to the curve (the notes' |e| (1 + a (d/h)^2)), nodes of
 // finished chains blocked for the later ones, chain nodes spread along the curve by arc
-// length. Simplified: no state-expanded search against three chain nodes on one quad (they
-// are counted instead), no local refinement when a chain cannot be found (warned instead).
+// length; then a rip-up and retry of the curves left without a chain (RetryFailed).
+// Simplified: no state-expanded search against three chain nodes on one quad (they are
+// counted instead), no local refinement when a chain cannot be found (warned instead), and
+// curves far shorter than the mesh edges get no chain of two or more edges (Crowded).
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -341,8 +343,8 @@ bool SharesEnd(const features::Features& f, uint32_t c, uint32_t d) {
   return false;
 }
 
-/** Quads the patch labelling would send onto another SF than their own with the chains
- *  found so far (LabelComponents). */
+/** Quads whose own SF vote differs from their patch's majority with the chains found so far
+ *  (LabelComponents): a patch merged where a chain is missing adds hundreds. */
 std::size_t Disagreeing(const Work& w) {
   std::vector<uint64_t> edges = w.cap.chain_edges;
   std::sort(edges.begin(), edges.end());
@@ -353,9 +355,9 @@ std::size_t Disagreeing(const Work& w) {
  *  traced before it (anchor, joint). For each such curve, the curves with chain nodes within
  *  4 edge lengths of it are unclaimed, it is traced first (with the failed curves sharing a
  *  CV with it) and they after it. The result is kept only when the curves with chains are
- *  longer in total than before and no more quads would be projected onto another SF than
- *  their own: on mech_test, trading one short curve's chain for another's merged the top
- *  face with a boss's wall, and 1,900 buffer hexes folded. */
+ *  longer in total than before and no more quads disagree with their patch's SF (give or
+ *  take 2 %): on mech_test, trading one short curve's chain for two others merged the top
+ *  face with a boss's wall, and 1,868 buffer hexes stayed folded. */
 void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::vector<uint8_t>& ok) {
   const std::size_t nc = f.CurveCount();
   std::vector<uint8_t> drop(nc, 0);

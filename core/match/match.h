@@ -32,7 +32,8 @@ struct MatchOptions {
   /// of the chain search: cost = |e| * (1 + curve_weight * (d / h)^2).
   double curve_weight = 20.0;
   /// Rip-up and retry for curves left without a chain: the chains near one are traced
-  /// again after it, kept when more curves get chains (capture.cpp).
+  /// again after it, kept when the curves with chains get longer in total and no patch
+  /// merges (capture.cpp, RetryFailed).
   bool retry_chains = true;
   /// Rounds of the fold repair (relaxing targets within their patch, then re-projecting).
   int repair_rounds = 16;
