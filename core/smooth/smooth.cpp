@@ -5,6 +5,7 @@
 #define EIGEN_DONT_PARALLELIZE
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cstdlib>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -849,11 +850,28 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
   return retracted;
 }
 
+/** The closest point to x on v's own constraint (its patch, its curve, or the whole surface
+ *  for a released node); false for a CV or when the projection fails. */
+bool NearestOnConstraint(Work& w, uint32_t v, const Vec3& x, Vec3* p, CurvePos* cp) {
+  const uint8_t k = w.kind[v];
+  Vec3 n;
+  if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+    *cp = w.proj->Locate(w.id[v], x);
+    *p = w.proj->Point(w.id[v], *cp);
+    return true;
+  }
+  if (k == kAnySurface) return w.proj->OnSurface(x, p, &n);
+  if (k == static_cast<uint8_t>(NodeKind::kSurface)) return w.proj->OnPatch(w.id[v], x, p, &n);
+  return false;
+}
+
 /** Staged fit, step 2: each pending node tries its target, then 1/2, 1/4, ... 1/64 of the
  * way there; the first trial that leaves every hex around it with SJ > kFoldSj and
  * SJ >= min(its current SJ, floor), and the node clear of every boundary quad it is not
- * on (Touches), is taken. Returns the number of nodes moved. */
-std::size_t FitSweep(Work& w, double floor) {
+ * on (Touches), is taken. With `nearest`, a node none of those trials can move tries the
+ * closest point of its own patch or curve the same way (a node reaching it is on the STL).
+ * Returns the number of nodes moved. */
+std::size_t FitSweep(Work& w, double floor, bool nearest) {
   std::size_t moved = 0;
   const ContactScope guard(w);
   const QuadGrid& grid = guard.grid();
@@ -865,8 +883,9 @@ std::size_t FitSweep(Work& w, double floor) {
     // Within 1e-6 of the diagonal of the target (halvings converge there, never onto it):
     // the last step only has to keep the elements positive.
     const bool last = Length(d) < 1e3 * w.coincident_tol;
+    bool taken = false;
     double f = 1;
-    for (int k = 0; k <= (last ? 0 : 6); ++k, f *= 0.5) {
+    for (int k = 0; k <= (last ? 0 : 6) && !taken; ++k, f *= 0.5) {
       const Vec3 y = k == 0 ? t : Add(x, Scale(d, f));
       if (!KeepsHexes(w, v, y, kFoldSj, floor, last) || Touches(w, grid, v, y, kContactTol)) continue;
       for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
@@ -874,13 +893,32 @@ std::size_t FitSweep(Work& w, double floor) {
         w.pending[v] = 0;
         w.cpos[v] = w.target_cpos[v];
       }
-      if (!w.moved[v]) ++w.stats->nodes_moved;
-      w.moved[v] = 1;
-      Rerate(w, v);
-      ++moved;
-      ++w.stats->moves;
-      break;
+      taken = true;
     }
+    // The target is out of reach: the closest point of the node's own patch or curve (not
+    // the one matching chose) may be within it.
+    CurvePos cp{};
+    Vec3 p;
+    if (!taken && !last && nearest && NearestOnConstraint(w, v, x, &p, &cp) && Length(Sub(p, x)) < Length(d)) {
+      const Vec3 e = Sub(p, x);
+      f = 1;
+      for (int k = 0; k <= 6 && !taken; ++k, f *= 0.5) {
+        const Vec3 y = k == 0 ? p : Add(x, Scale(e, f));
+        if (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, grid, v, y, kContactTol)) continue;
+        for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
+        if (k == 0) {
+          w.pending[v] = 0;
+          w.cpos[v] = cp;
+        }
+        taken = true;
+      }
+    }
+    if (!taken) continue;
+    if (!w.moved[v]) ++w.stats->nodes_moved;
+    w.moved[v] = 1;
+    Rerate(w, v);
+    ++moved;
+    ++w.stats->moves;
   }
   return moved;
 }
@@ -969,7 +1007,7 @@ void FitLoop(Work& w, const ImproveOptions& o) {
   std::size_t best = SIZE_MAX;
   int stalled = 0;
   for (int round = 0; round < o.fit_rounds; ++round) {
-    const std::size_t fitted = FitSweep(w, o.fit_floor);
+    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest);
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;
     const std::size_t left = static_cast<std::size_t>(std::count(w.pending.begin(), w.pending.end(), 1));

@@ -71,6 +71,9 @@ struct ImproveOptions {
   /// (the figures of every public model are in the issue notes).
   double fit_floor = 0.05;
   int fit_rounds = 30;
+  /// A pending node that cannot move towards its target tries the closest point of its own
+  /// patch or curve instead: off-STL nodes u_block 420 -> 337, dragknob 434 -> 360.
+  bool fit_nearest = true;
   /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
   int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first

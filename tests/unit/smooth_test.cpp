@@ -759,6 +759,32 @@ TEST(Smooth, FitFloorChangesTheFitAndTheMeshStaysValid) {
   }
 }
 
+TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
+  // A pulled-back node whose matched target is out of reach (every step towards it lowers
+  // an element under the floor) may still reach the closest point of its own patch: with
+  // fit_nearest, fewer nodes stay off the surface, the count stays exact, nothing inverts.
+  const FoldedBox fb = MakeFoldedBox();
+  ImproveOptions o;
+  o.untangle_sweeps = 0;  // the fit alone
+  o.repair_topology = false;
+  auto run = [&](bool nearest) {
+    ImproveOptions opt = o;
+    opt.fit_nearest = nearest;
+    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
+  };
+  const ImproveResult fixed = run(false), nearest = run(true);
+  ASSERT_EQ(fixed.status, Status::kOk) << fixed.message;
+  ASSERT_EQ(nearest.status, Status::kOk) << nearest.message;
+  std::printf("folded box: off the surface %zu with the matched targets only, %zu with the nearest points\n",
+              fixed.stats.off_target_nodes, nearest.stats.off_target_nodes);
+  EXPECT_LT(nearest.stats.off_target_nodes, fixed.stats.off_target_nodes);
+  for (const ImproveResult* r : {&fixed, &nearest}) {
+    EXPECT_EQ(OffSurface(r->mesh, r->constraints, fb.md), r->stats.off_target_nodes);
+    EXPECT_EQ(Inverted(r->mesh), 0u);
+    EXPECT_GT(quality::Summarize(r->mesh, nullptr).min_scaled_jacobian, 1e-3);
+  }
+}
+
 /** Shortest over longest edge of every hex, the smallest of those ratios. */
 double MinEdgeRatio(const HexMesh& m) {
   double worst = INFINITY;
