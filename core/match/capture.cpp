@@ -57,6 +57,14 @@ double PolylineLength(const std::vector<Vec3>& q) {
   return l;
 }
 
+/** The points of curve vertices [b, e) (indices into f.curve_vertices). */
+std::vector<Vec3> Polyline(const Surface& s, const features::Features& f, uint32_t b, uint32_t e) {
+  std::vector<Vec3> q;
+  q.reserve(e - b);
+  for (uint32_t i = b; i < e; ++i) q.push_back(geometry::Point(s, f.curve_vertices[i]));
+  return q;
+}
+
 /** Working state of the capture. */
 struct Work {
   const BoundaryGraph& g;
@@ -313,8 +321,7 @@ bool TraceCurve(Work& w, const Surface& s, const features::Features& f, uint32_t
   }
   bool ok = true;
   for (std::size_t k = 0; k + 1 < cut.size(); ++k) {
-    std::vector<Vec3> q;
-    for (uint32_t i = cut[k]; i <= cut[k + 1]; ++i) q.push_back(geometry::Point(s, f.curve_vertices[i]));
+    const std::vector<Vec3> q = Polyline(s, f, cut[k], cut[k + 1] + 1);
     ok = TracePiece(w, q, node[k], node[k + 1], c) && ok;
   }
   return ok;
@@ -361,15 +368,16 @@ std::size_t Disagreeing(const Work& w) {
 void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::vector<uint8_t>& ok) {
   const std::size_t nc = f.CurveCount();
   std::vector<uint8_t> drop(nc, 0);
+  // Disagreeing quads of the chains as they stand, computed once and then carried: a kept
+  // retry sets it, an undone one leaves it.
+  constexpr std::size_t kUnknown = std::numeric_limits<std::size_t>::max();
+  std::size_t disagree = kUnknown;
   std::vector<double> length(nc, 0);
   for (uint32_t c = 0; c < nc; ++c)
-    for (uint32_t i = f.curve_offsets[c]; i + 1 < f.curve_offsets[c + 1]; ++i)
-      length[c] += Length(Sub(geometry::Point(s, f.curve_vertices[i + 1]), geometry::Point(s, f.curve_vertices[i])));
+    length[c] = PolylineLength(Polyline(s, f, f.curve_offsets[c], f.curve_offsets[c + 1]));
   for (uint32_t c = 0; c < nc; ++c) {
     if (ok[c]) continue;
-    std::vector<Vec3> q;
-    for (uint32_t i = f.curve_offsets[c]; i < f.curve_offsets[c + 1]; ++i)
-      q.push_back(geometry::Point(s, f.curve_vertices[i]));
+    const std::vector<Vec3> q = Polyline(s, f, f.curve_offsets[c], f.curve_offsets[c + 1]);
     ResetScratch(w);
     CurveDistances(w, q, 8 * w.grid.cell);
     std::vector<uint32_t> blockers, partners;
@@ -395,7 +403,7 @@ void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::ve
     double before = 0, after = 0;
     for (uint32_t b : redo) before += ok[b] ? length[b] : 0, drop[b] = 1;
     Capture saved = w.cap;
-    const std::size_t disagree = Disagreeing(w);
+    if (disagree == kUnknown) disagree = Disagreeing(w);
     Unclaim(w.cap, drop);
     std::vector<uint8_t> now(redo.size(), 0);
     for (std::size_t i = 0; i < redo.size(); ++i)
@@ -403,10 +411,13 @@ void RetryFailed(Work& w, const Surface& s, const features::Features& f, std::ve
     for (uint32_t b : redo) drop[b] = 0;
     // A few quads either way are the rerouted chains; a merged patch is hundreds.
     const double slack = std::max(8.0, 0.02 * static_cast<double>(disagree));
-    if (after > before * (1 + 1e-9) && static_cast<double>(Disagreeing(w)) <= static_cast<double>(disagree) + slack)
+    const std::size_t now_disagree = after > before * (1 + 1e-9) ? Disagreeing(w) : kUnknown;
+    if (now_disagree != kUnknown && static_cast<double>(now_disagree) <= static_cast<double>(disagree) + slack) {
       for (std::size_t i = 0; i < redo.size(); ++i) ok[redo[i]] = now[i];
-    else
+      disagree = now_disagree;
+    } else {
       w.cap = std::move(saved);
+    }
   }
 }
 

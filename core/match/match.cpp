@@ -69,28 +69,33 @@ std::vector<int32_t> QuadVotes(const BoundaryGraph& g, const std::vector<Vec3>& 
 std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>& chain_edges,
                             const std::vector<int32_t>& vote, std::vector<int32_t>* label) {
   const std::size_t nq = g.QuadCount();
-  std::vector<int32_t> comp(nq, -1);
-  std::vector<uint8_t> group(label ? nq : 0, 0);
+  std::vector<uint8_t> in_patch(nq, 0), in_group(label ? nq : 0, 0);
   if (label) label->assign(nq, -1);
   std::size_t disagree = 0;
-  std::vector<uint32_t> stack, members;
+  std::vector<uint32_t> stack, members, group;
   std::vector<int32_t> votes;
-  for (std::size_t seed = 0; seed < nq; ++seed) {
-    if (comp[seed] >= 0) continue;
-    members.clear();
-    stack.assign(1, static_cast<uint32_t>(seed));
-    comp[seed] = static_cast<int32_t>(seed);
+  // The quads reached from seed across edges that are not chain edges, onto quads `accept`
+  // takes; each marked in `seen` once.
+  auto flood = [&](uint32_t seed, std::vector<uint8_t>& seen, auto&& accept, std::vector<uint32_t>& out) {
+    out.clear();
+    stack.assign(1, seed);
+    seen[seed] = 1;
     while (!stack.empty()) {
-      uint32_t q = stack.back();
+      const uint32_t q = stack.back();
       stack.pop_back();
-      members.push_back(q);
+      out.push_back(q);
       for (int k = 0; k < 4; ++k) {
-        uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
+        const uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
         if (std::binary_search(chain_edges.begin(), chain_edges.end(), EdgeKey(a, b))) continue;
-        int64_t o = QuadAcross(g, q, a, b);
-        if (o >= 0 && comp[o] < 0) comp[o] = static_cast<int32_t>(seed), stack.push_back(static_cast<uint32_t>(o));
+        const int64_t o = QuadAcross(g, q, a, b);
+        if (o >= 0 && !seen[o] && accept(static_cast<uint32_t>(o)))
+          seen[o] = 1, stack.push_back(static_cast<uint32_t>(o));
       }
     }
+  };
+  for (uint32_t seed = 0; seed < nq; ++seed) {
+    if (in_patch[seed]) continue;
+    flood(seed, in_patch, [](uint32_t) { return true; }, members);
     votes.clear();
     for (uint32_t q : members) votes.push_back(vote[q]);
     std::sort(votes.begin(), votes.end());
@@ -113,23 +118,10 @@ std::size_t LabelComponents(const BoundaryGraph& g, const std::vector<uint64_t>&
     // majority's (quads with nodes in both then project onto the whole surface).
     const std::size_t min_group = std::max<std::size_t>(kMinGroup, kGroupShare * members.size());
     for (uint32_t q0 : members) {
-      if (vote[q0] < 0 || vote[q0] == best || (*label)[q0] != best || group[q0]) continue;
-      stack.assign(1, q0);
-      group[q0] = 1;
-      std::vector<uint32_t> in_group;
-      while (!stack.empty()) {
-        uint32_t q = stack.back();
-        stack.pop_back();
-        in_group.push_back(q);
-        for (int k = 0; k < 4; ++k) {
-          uint32_t a = g.quads[4 * q + k], b = g.quads[4 * q + (k + 1) % 4];
-          if (std::binary_search(chain_edges.begin(), chain_edges.end(), EdgeKey(a, b))) continue;
-          int64_t o = QuadAcross(g, q, a, b);
-          if (o >= 0 && !group[o] && vote[o] == vote[q0]) group[o] = 1, stack.push_back(static_cast<uint32_t>(o));
-        }
-      }
-      if (in_group.size() >= min_group)
-        for (uint32_t q : in_group) (*label)[q] = vote[q0];
+      if (vote[q0] < 0 || vote[q0] == best || in_group[q0]) continue;
+      flood(q0, in_group, [&](uint32_t o) { return vote[o] == vote[q0]; }, group);
+      if (group.size() >= min_group)
+        for (uint32_t q : group) (*label)[q] = vote[q0];
     }
   }
   return disagree;

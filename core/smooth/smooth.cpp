@@ -874,44 +874,38 @@ std::size_t FitSweep(Work& w, double floor, bool nearest) {
   std::size_t moved = 0;
   const ContactScope guard(w);
   const QuadGrid& grid = guard.grid();
-  for (uint32_t v = 0; v < w.kind.size(); ++v) {
-    if (!Pending(w, v)) continue;
-    const Vec3 x = NodePos(w, v);
-    const Vec3 t{w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]};
-    const Vec3 d = Sub(t, x);
-    // Within 1e-6 of the diagonal of the target (halvings converge there, never onto it):
-    // the last step only has to keep the elements positive.
-    const bool last = Length(d) < 1e3 * w.coincident_tol;
-    bool taken = false;
+  // Moves v from x to goal, else 1/2, ... 1/64 of the way (only the goal itself when
+  // `last`); reaching the goal ends its pending state at curve position cp.
+  auto walk = [&](uint32_t v, const Vec3& x, const Vec3& goal, const CurvePos& cp, bool last) {
+    const Vec3 d = Sub(goal, x);
     double f = 1;
-    for (int k = 0; k <= (last ? 0 : 6) && !taken; ++k, f *= 0.5) {
-      const Vec3 y = k == 0 ? t : Add(x, Scale(d, f));
+    for (int k = 0; k <= (last ? 0 : 6); ++k, f *= 0.5) {
+      const Vec3 y = k == 0 ? goal : Add(x, Scale(d, f));
       if (!KeepsHexes(w, v, y, kFoldSj, floor, last) || Touches(w, grid, v, y, kContactTol)) continue;
       for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
       if (k == 0) {
         w.pending[v] = 0;
-        w.cpos[v] = w.target_cpos[v];
+        w.cpos[v] = cp;
       }
-      taken = true;
+      return true;
     }
+    return false;
+  };
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    if (!Pending(w, v)) continue;
+    const Vec3 x = NodePos(w, v);
+    const Vec3 t{w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]};
+    // Within 1e-6 of the diagonal of the target (halvings converge there, never onto it):
+    // the last step only has to keep the elements positive.
+    const bool last = Length(Sub(t, x)) < 1e3 * w.coincident_tol;
+    bool taken = walk(v, x, t, w.target_cpos[v], last);
     // The target is out of reach: the closest point of the node's own patch or curve (not
     // the one matching chose) may be within it.
     CurvePos cp{};
     Vec3 p;
-    if (!taken && !last && nearest && NearestOnConstraint(w, v, x, &p, &cp) && Length(Sub(p, x)) < Length(d)) {
-      const Vec3 e = Sub(p, x);
-      f = 1;
-      for (int k = 0; k <= 6 && !taken; ++k, f *= 0.5) {
-        const Vec3 y = k == 0 ? p : Add(x, Scale(e, f));
-        if (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, grid, v, y, kContactTol)) continue;
-        for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
-        if (k == 0) {
-          w.pending[v] = 0;
-          w.cpos[v] = cp;
-        }
-        taken = true;
-      }
-    }
+    if (!taken && !last && nearest && NearestOnConstraint(w, v, x, &p, &cp) &&
+        Length(Sub(p, x)) < Length(Sub(t, x)))
+      taken = walk(v, x, p, cp, false);
     if (!taken) continue;
     if (!w.moved[v]) ++w.stats->nodes_moved;
     w.moved[v] = 1;

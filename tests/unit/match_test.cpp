@@ -40,13 +40,19 @@ struct Case {
   MatchResult r;
 };
 
-/** Surface -> features, uniform grid (level-0 edge h0, `level`), core, matched mesh. */
-std::unique_ptr<Case> RunCase(Surface s, double h0, int level) {
+/** A case with its surface, BVH and features; no core yet. */
+std::unique_ptr<Case> PrepareCase(Surface s) {
   auto c = std::make_unique<Case>();
   testing::FinishSurface(&s);
   c->s = std::move(s);
   c->bvh = std::make_unique<geometry::Bvh>(c->s);
   c->f = features::IdentifyFeatures(c->s, {});
+  return c;
+}
+
+/** Surface -> features, uniform grid (level-0 edge h0, `level`), core, matched mesh. */
+std::unique_ptr<Case> RunCase(Surface s, double h0, int level) {
+  auto c = PrepareCase(std::move(s));
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), h0), level);
   mesh::CoreResult cr = mesh::ExtractCore(g, c->s, *c->bvh);
   EXPECT_EQ(cr.status, Status::kOk) << cr.message;
@@ -324,11 +330,7 @@ TEST(MatchTest, CornerGoesToTheMainCoreNotToAOneCellFragment) {
   // A thin part can leave a one-cell core piece near a CV, closer to it than the main core.
   // Placing the CV there would leave all three curves at that corner without a chain
   // (u_block lost 6 of its 24 curves so).
-  auto c = std::make_unique<Case>();
-  c->s = testing::Box({0.013, 0.021, 0.017}, {1.007, 0.993, 1.011});
-  testing::FinishSurface(&c->s);
-  c->bvh = std::make_unique<geometry::Bvh>(c->s);
-  c->f = features::IdentifyFeatures(c->s, {});
+  auto c = PrepareCase(testing::Box({0.013, 0.021, 0.017}, {1.007, 0.993, 1.011}));
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), 0.25), 1);
   mesh::CoreResult cr = mesh::ExtractCore(g, c->s, *c->bvh);
   ASSERT_EQ(cr.status, Status::kOk) << cr.message;
@@ -369,11 +371,7 @@ TEST(MatchTest, CornerGoesToTheMainCoreNotToAOneCellFragment) {
 }
 
 TEST(MatchTest, MixedLevelCoreFromTheConformingAdaptiveGrid) {
-  auto c = std::make_unique<Case>();
-  c->s = testing::Box({0.013, 0.021, 0.017}, {2.007, 1.993, 2.011});
-  testing::FinishSurface(&c->s);
-  c->bvh = std::make_unique<geometry::Bvh>(c->s);
-  c->f = features::IdentifyFeatures(c->s, {});
+  auto c = PrepareCase(testing::Box({0.013, 0.021, 0.017}, {2.007, 1.993, 2.011}));
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(c->s), 0.5), 0);
   std::vector<uint32_t> corner_cells;  // refine the level-0 cells at the low x, y corner
   for (uint32_t i = 0; i < g.cells.size(); ++i) {

@@ -243,13 +243,18 @@ long long ReportInt(const std::string& json, const std::string& section, const s
   return at == std::string::npos ? -1 : std::atoll(json.c_str() + at + key.size() + 3);
 }
 
+/** The report of a model run to the matched stage with the experimental stages on. */
+std::string MatchedReport(const std::string& name) {
+  Pipeline p;
+  RunExperimental(name, Stage::kMatched, &p);
+  return p.ReportJson();
+}
+
 // In the order curves are traced, the chains of earlier curves can wall a later one off
 // from its CV: on anchor 2 of its 32 curves (and on pinion 2 of 122) got no chain until the
 // capture ripped up the chains near a failed curve and traced it first.
 TEST(PipelineMatched, AnchorEveryFeatureCurveGetsAChain) {
-  Pipeline p;
-  RunExperimental("anchor.stl", Stage::kMatched, &p);
-  const std::string report = p.ReportJson();
+  const std::string report = MatchedReport("anchor.stl");
   const long long curves = ReportInt(report, "matching", "curves");
   EXPECT_EQ(curves, 32);
   EXPECT_EQ(ReportInt(report, "matching", "cl_chains"), curves);
@@ -259,9 +264,7 @@ TEST(PipelineMatched, AnchorEveryFeatureCurveGetsAChain) {
 // Joint's curves 15 and 16 both end at CV 9, three of whose four neighbours curve 13's chain
 // took: retried together (and 13 after them) two of the three get chains, 21 of 22.
 TEST(PipelineMatched, JointCurvesSharingABlockedCornerAreRetriedTogether) {
-  Pipeline p;
-  RunExperimental("joint.stl", Stage::kMatched, &p);
-  const std::string report = p.ReportJson();
+  const std::string report = MatchedReport("joint.stl");
   EXPECT_EQ(ReportInt(report, "matching", "curves"), 22);
   EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 21);
 }
@@ -271,9 +274,7 @@ TEST(PipelineMatched, JointCurvesSharingABlockedCornerAreRetriedTogether) {
 // must cover at least a quarter of an edge length of curve), 296 buffer hexes stay folded
 // after the repair instead of 411.
 TEST(PipelineMatched, HomerGetsNoChainSqueezedOntoAShortCurve) {
-  Pipeline p;
-  RunExperimental("homer.stl", Stage::kMatched, &p);
-  EXPECT_LT(ReportInt(p.ReportJson(), "matching", "unrepaired_folds"), 350);
+  EXPECT_LT(ReportInt(MatchedReport("homer.stl"), "matching", "unrepaired_folds"), 350);
 }
 
 // A retry that trades one chain for others can merge two patches where it drops one: on
@@ -281,9 +282,7 @@ TEST(PipelineMatched, HomerGetsNoChainSqueezedOntoAShortCurve) {
 // wall in one patch, 2,008 quads voted for another SF than their patch's and 1,868 buffer
 // hexes stayed folded (594 without that trade). Such a retry is undone.
 TEST(PipelineMatched, MechTestChainRetriesMergeNoPatches) {
-  Pipeline p;
-  RunExperimental("mech_test.stl", Stage::kMatched, &p);
-  const std::string report = p.ReportJson();
+  const std::string report = MatchedReport("mech_test.stl");
   EXPECT_GE(ReportInt(report, "matching", "cl_chains"), 51);
   EXPECT_LT(ReportInt(report, "matching", "unrepaired_folds"), 900);
 }

@@ -728,6 +728,23 @@ TEST(Smooth, StagedFitLeavesNoInvertedElementAndCountsTheNodesOffTheSurface) {
   EXPECT_EQ(r.mesh.positions, again.mesh.positions);
 }
 
+/** The staged fit alone (no untangling, no topology) on the folded box, options set by `tune`. */
+template <class Tune>
+ImproveResult FitOnly(const FoldedBox& fb, Tune&& tune) {
+  ImproveOptions o;
+  o.untangle_sweeps = 0;
+  o.repair_topology = false;
+  tune(o);
+  return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, o, nullptr);
+}
+
+/** A fit result that is valid, with its off-surface count exact. */
+void ExpectValidFit(const ImproveResult& r, const FoldedBox& fb) {
+  EXPECT_EQ(OffSurface(r.mesh, r.constraints, fb.md), r.stats.off_target_nodes);
+  EXPECT_EQ(Inverted(r.mesh), 0u);
+  EXPECT_GT(quality::Summarize(r.mesh, nullptr).min_scaled_jacobian, 1e-3);
+}
+
 TEST(Smooth, FitFloorChangesTheFitAndTheMeshStaysValid) {
   // The fit's floor bounds how far a fit move may lower an element: min(its SJ, floor).
   // With 0.05 instead of 0.2 the fit takes moves the higher floor refuses (another mesh),
@@ -736,14 +753,7 @@ TEST(Smooth, FitFloorChangesTheFitAndTheMeshStaysValid) {
   // more off, while on fandisk, dragknob and joint it left about 40 % fewer; see the
   // issue notes.)
   const FoldedBox fb = MakeFoldedBox();
-  ImproveOptions o;
-  o.untangle_sweeps = 0;  // the fit alone
-  o.repair_topology = false;
-  auto run = [&](double floor) {
-    ImproveOptions opt = o;
-    opt.fit_floor = floor;
-    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
-  };
+  auto run = [&](double floor) { return FitOnly(fb, [&](ImproveOptions& o) { o.fit_floor = floor; }); };
   const ImproveResult high = run(0.2), low = run(0.05);
   ASSERT_EQ(high.status, Status::kOk) << high.message;
   ASSERT_EQ(low.status, Status::kOk) << low.message;
@@ -752,11 +762,7 @@ TEST(Smooth, FitFloorChangesTheFitAndTheMeshStaysValid) {
               low.stats.min_sj_after);
   EXPECT_NE(low.mesh.positions, high.mesh.positions) << "the fit floor changes nothing";
   EXPECT_GE(low.stats.min_sj_after, 0.05 - 1e-9);
-  for (const ImproveResult* r : {&high, &low}) {
-    EXPECT_EQ(OffSurface(r->mesh, r->constraints, fb.md), r->stats.off_target_nodes);
-    EXPECT_EQ(Inverted(r->mesh), 0u);
-    EXPECT_GT(quality::Summarize(r->mesh, nullptr).min_scaled_jacobian, 1e-3);
-  }
+  for (const ImproveResult* r : {&high, &low}) ExpectValidFit(*r, fb);
 }
 
 TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
@@ -764,25 +770,14 @@ TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
   // an element under the floor) may still reach the closest point of its own patch: with
   // fit_nearest, fewer nodes stay off the surface, the count stays exact, nothing inverts.
   const FoldedBox fb = MakeFoldedBox();
-  ImproveOptions o;
-  o.untangle_sweeps = 0;  // the fit alone
-  o.repair_topology = false;
-  auto run = [&](bool nearest) {
-    ImproveOptions opt = o;
-    opt.fit_nearest = nearest;
-    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
-  };
+  auto run = [&](bool nearest) { return FitOnly(fb, [&](ImproveOptions& o) { o.fit_nearest = nearest; }); };
   const ImproveResult fixed = run(false), nearest = run(true);
   ASSERT_EQ(fixed.status, Status::kOk) << fixed.message;
   ASSERT_EQ(nearest.status, Status::kOk) << nearest.message;
   std::printf("folded box: off the surface %zu with the matched targets only, %zu with the nearest points\n",
               fixed.stats.off_target_nodes, nearest.stats.off_target_nodes);
   EXPECT_LT(nearest.stats.off_target_nodes, fixed.stats.off_target_nodes);
-  for (const ImproveResult* r : {&fixed, &nearest}) {
-    EXPECT_EQ(OffSurface(r->mesh, r->constraints, fb.md), r->stats.off_target_nodes);
-    EXPECT_EQ(Inverted(r->mesh), 0u);
-    EXPECT_GT(quality::Summarize(r->mesh, nullptr).min_scaled_jacobian, 1e-3);
-  }
+  for (const ImproveResult* r : {&fixed, &nearest}) ExpectValidFit(*r, fb);
 }
 
 /** Shortest over longest edge of every hex, the smallest of those ratios. */
