@@ -761,6 +761,18 @@ std::vector<uint32_t> ContactNodes(const Work& w) {
 /** True for a node the staged fit has not yet put on its target. */
 bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
 
+/** A buffer hex as matching built it: corners 0-3 free (the core quad), 4-7 over them (on
+ * the STL when constrained). The hexes a topological repair added keep the origin but not
+ * always this layout: SplitThreeOnCurve's side hexes stand across the layer, with
+ * boundary nodes among 0-3. */
+bool BufferLayout(const Work& w, uint32_t h) {
+  const HexMesh& m = *w.m;
+  if (m.origin[h] != static_cast<uint8_t>(HexOrigin::kBuffer)) return false;
+  for (int k = 0; k < 4; ++k)
+    if (w.kind[m.hexes[8 * h + k]] != static_cast<uint8_t>(NodeKind::kFree)) return false;
+  return true;
+}
+
 /** Staged fit, step 1 (matching-and-quality.md sections 1 and 7.8: CINO-C moves nodes to
  * their targets in fractions with an SJ back-off, HO-C keeps the last valid state): every
  * outer node of a buffer hex (local corners 4-7 over inner corners 0-3) that belongs to an
@@ -775,8 +787,8 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
   const std::size_t n = w.kind.size();
   if (m.origin.size() != m.HexCount()) return 0;
   std::vector<uint32_t> inner(n, UINT32_MAX);
-  for (std::size_t h = 0; h < m.HexCount(); ++h) {
-    if (m.origin[h] != static_cast<uint8_t>(HexOrigin::kBuffer)) continue;
+  for (uint32_t h = 0; h < m.HexCount(); ++h) {
+    if (!BufferLayout(w, h)) continue;
     for (int k = 0; k < 4; ++k) {
       const uint32_t o = m.hexes[8 * h + 4 + k];
       if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree)) inner[o] = m.hexes[8 * h + k];
@@ -812,7 +824,7 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
       int edges = 0;
       ForHexes(w, u, [&](uint32_t h) {
         const int k = LocalIndex(w, h, u);
-        if (m.origin[h] != static_cast<uint8_t>(HexOrigin::kBuffer) || k < 4) return;
+        if (k < 4 || !BufferLayout(w, h)) return;
         const HexPoints p = Gather(w, h, UINT32_MAX, {});
         const Vec3 nq = Cross(Sub(p[2], p[0]), Sub(p[3], p[1]));
         const double a = Length(nq);
@@ -1047,9 +1059,18 @@ bool ValidConstraints(const HexMesh& m, const mesh::NodeConstraints& c,
 }
 
 /** Puts every constrained node exactly onto its target (CV, curve, patch); releases curve
- * nodes on acute CL edges to the surface. */
-void SnapConstrained(Work& w, const Surface& s, const features::Features& f, double release_sin) {
+ * nodes on acute CL edges to the surface. With `resume` (the input is this stage's own
+ * result, after a topological repair), a node farther than 1e-6 of the diagonal from its
+ * target stays where it is, pending for the staged fit with that target: snapping the
+ * nodes the fit left off the STL would fold the elements it kept valid. */
+void SnapConstrained(Work& w, const Surface& s, const features::Features& f, double release_sin,
+                     bool resume) {
   std::vector<uint8_t> curve_released(f.CurveCount(), 0);
+  if (resume) {
+    w.pending.assign(w.kind.size(), 0);
+    w.target.assign(3 * w.kind.size(), 0);
+    w.target_cpos.assign(w.kind.size(), CurvePos{});
+  }
   for (uint32_t v = 0; v < w.kind.size(); ++v) {
     const Vec3 x = NodePos(w, v);
     Vec3 y = x, n;
@@ -1069,6 +1090,12 @@ void SnapConstrained(Work& w, const Surface& s, const features::Features& f, dou
       }
     } else if (k == static_cast<uint8_t>(NodeKind::kSurface)) {
       if (!w.proj->OnPatch(w.id[v], x, &y, &n)) y = x;
+    }
+    if (resume && Length(Sub(y, x)) > 1e3 * w.coincident_tol) {
+      w.pending[v] = 1;
+      for (int a = 0; a < 3; ++a) w.target[3 * v + a] = y[a];
+      w.target_cpos[v] = w.cpos[v];
+      continue;
     }
     if (y != x) ++w.stats->projected_nodes;
     for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
@@ -1232,7 +1259,9 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   // the STL): pulled back, then fitted with the contact guard.
   const std::vector<uint32_t> contacts = ContactNodes(w);
   w.stats->contacts_before = contacts.size();
-  if (o.staged_fit && o.contact_guard && !contacts.empty()) {
+  // (Not on a resumed result: the first run already fitted what it could with the guard, and
+  // pulling back unchecked could fold elements it left valid.)
+  if (o.staged_fit && o.contact_guard && !o.resume && !contacts.empty()) {
     w.stats->fit_retracted += RetractFolded(w, o.fit_depth, contacts);
     FitLoop(w, o);
   }
@@ -1322,7 +1351,7 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     RateAll(w);
     for (double q : w.sj) if (q <= 0) ++r.stats.inverted_before;
     r.stats.min_sj_before = w.sj.empty() ? 0 : *std::min_element(w.sj.begin(), w.sj.end());
-    SnapConstrained(w, s, f, o.release_sin);
+    SnapConstrained(w, s, f, o.release_sin, o.resume);
     RateAll(w);
     if (!RunPhases(w, o, progress)) {
       r.status = Status::kCancelled;
@@ -1353,9 +1382,6 @@ std::vector<uint32_t> PatchFaces(const std::vector<BoundaryFace>& faces,
   return out;
 }
 
-/** Topological repair: pillows the patches under elements of the paper's two patterns and
- * smooths again; keeps the result only if it raised the minimum scaled Jacobian without
- * adding inverted elements. */
 /** Replaces *r by the re-smoothed result r2 of a kept topological repair: the counts of
  * the start (before, released, defects found) and the moves so far carry over, r's
  * warnings come first, then `done`. The caller adds its own operation counts. */
@@ -1379,29 +1405,45 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   *r = std::move(*r2);
 }
 
-/** The insertion at three-on-curve faces (SplitThreeOnCurve), smoothed again; kept only if
- * it leaves fewer inverted elements, or as many with a higher minimum scaled Jacobian. */
+/** Whether the re-smoothed result r2 of a topological repair is better than r: fewer
+ * inverted elements, or as many with a higher minimum scaled Jacobian that costs neither
+ * mean scaled Jacobian nor share of condition in [1, 2] (one bad element split into six
+ * mediocre ones is not an improvement). */
+bool RepairBetter(const ImproveResult& r, const ImproveResult& r2, std::string* what) {
+  if (r2.status != Status::kOk) return false;
+  const quality::QualitySummary a = quality::Summarize(r.mesh, nullptr);
+  const quality::QualitySummary b = quality::Summarize(r2.mesh, nullptr);
+  *what += ": inverted " + std::to_string(r.stats.inverted_after) + " -> " +
+           std::to_string(r2.stats.inverted_after) + ", min scaled Jacobian " +
+           std::to_string(a.min_scaled_jacobian) + " -> " + std::to_string(b.min_scaled_jacobian) +
+           ", mean " + std::to_string(a.mean_scaled_jacobian) + " -> " +
+           std::to_string(b.mean_scaled_jacobian) + ", condition in [1, 2] " +
+           std::to_string(a.condition_in_1_2_fraction) + " -> " +
+           std::to_string(b.condition_in_1_2_fraction);
+  if (r2.stats.inverted_after != r.stats.inverted_after)
+    return r2.stats.inverted_after < r.stats.inverted_after;
+  return r2.stats.min_sj_after > r.stats.min_sj_after &&
+         b.mean_scaled_jacobian >= a.mean_scaled_jacobian &&
+         b.condition_in_1_2_fraction >= a.condition_in_1_2_fraction;
+}
+
+/** The insertion at three-on-curve faces (SplitThreeOnCurve), smoothed again from the result
+ * (ImproveOptions::resume); kept only if RepairBetter. */
 void SplitAtCurves(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                    const ImproveOptions& o, const std::vector<uint32_t>& hexes, ImproveResult* r) {
   PillowResult p = SplitThreeOnCurve(r->mesh, r->constraints, f, hexes, o.split_shrink);
   if (p.status != Status::kOk || p.added_hexes == 0) return;
   ImproveOptions again = o;
   again.repair_topology = false;
+  again.resume = true;
   again.fit_first = r->stats.fit_first;  // the order that gave the result being repaired
   again.contact_guard = r->stats.contact_guard;
   ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
   const std::size_t split = p.added_hexes / 5;
-  const bool better = r2.status == Status::kOk &&
-                      (r2.stats.inverted_after < r->stats.inverted_after ||
-                       (r2.stats.inverted_after == r->stats.inverted_after &&
-                        r2.stats.min_sj_after > r->stats.min_sj_after));
-  const std::string what = std::to_string(split) +
-                           " boundary hexes with three face nodes on one CL split by insertion (" +
-                           std::to_string(p.added_hexes) + " hexes added): inverted " +
-                           std::to_string(r->stats.inverted_after) + " -> " +
-                           std::to_string(r2.stats.inverted_after) + ", min scaled Jacobian " +
-                           std::to_string(r->stats.min_sj_after) + " -> " +
-                           std::to_string(r2.stats.min_sj_after);
+  std::string what = std::to_string(split) +
+                     " boundary hexes with three face nodes on one CL split by insertion (" +
+                     std::to_string(p.added_hexes) + " hexes added)";
+  const bool better = RepairBetter(*r, r2, &what);
   if (!better) {
     r->warnings.push_back({"curve_split_rejected", what + "; not kept"});
     return;
@@ -1411,6 +1453,9 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
   r->stats.topology_ops += 1;
 }
 
+/** Topological repair: the insertion at three-on-curve faces, then (pillow_patches) a pillow
+ * under the patches of the paper's two patterns, each smoothed again from the result and
+ * kept only if RepairBetter. */
 void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                     const ImproveOptions& o, ImproveResult* r) {
   FeatureDefects d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
@@ -1427,20 +1472,18 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
   if (p.status != Status::kOk) return;
   ImproveOptions again = o;
   again.repair_topology = false;
+  again.resume = true;
   ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
-  const bool better = r2.status == Status::kOk && r2.stats.inverted_after <= r->stats.inverted_after &&
-                      r2.stats.min_sj_after > r->stats.min_sj_after;
   std::string what = std::to_string(d.wrap_hexes.size()) + " elements with two boundary faces at a CL and " +
                      std::to_string(d.three_on_curve_hexes.size()) +
                      " with three face nodes on one CL (scaled Jacobian below the repair threshold); a pillow layer under " +
-                     std::to_string(d.patches.size()) + " SF patches (" + std::to_string(p.added_hexes) + " hexes) ";
+                     std::to_string(d.patches.size()) + " SF patches (" + std::to_string(p.added_hexes) + " hexes)";
+  const bool better = RepairBetter(*r, r2, &what);
   if (!better) {
-    r->warnings.push_back({"topology_repair_rejected", what + "did not raise the minimum scaled Jacobian, so it was not kept"});
+    r->warnings.push_back({"topology_repair_rejected", what + "; not kept"});
     return;
   }
-  const std::string raised = what + "raised the minimum scaled Jacobian from " +
-                             std::to_string(r->stats.min_sj_after) + " to " +
-                             std::to_string(r2.stats.min_sj_after);
+  const std::string raised = what;
   KeepRepair(r, &r2, {"topology_repair", raised});
   r->stats.topology_ops += d.patches.size();
   r->stats.pillow_hexes = p.added_hexes;

@@ -84,6 +84,10 @@ struct ImproveOptions {
   /// other boundary quads and keep every boundary move clear of them. ImproveQuality runs
   /// the stage again without it when elements stay inverted, keeping the result with fewer.
   bool contact_guard = true;
+  /// The input is an earlier result of this stage (the rerun after a topological repair):
+  /// constrained nodes off their patch, curve or CV are not snapped but stay pending for the
+  /// staged fit, with the closest point of their constraint as target.
+  bool resume = false;
 };
 
 struct ImproveStats {

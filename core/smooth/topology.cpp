@@ -301,16 +301,27 @@ std::pair<int64_t, int64_t> SplittableFace(const std::vector<BoundaryFace>& face
   return {-1, -1};
 }
 
-/** Signed volume sign of a hex from the sum of its corner determinants. */
-bool PositiveHex(const HexMesh& m, const std::array<uint32_t, 8>& h) {
+/** Signed volume sign of the hex `h` (corner indices into `y`) from the sum of its corner
+ * determinants. */
+bool PositiveHex(const std::array<Vec3, 16>& y, const std::array<int, 8>& h) {
   double s = 0;
   for (int k = 0; k < 8; ++k) {
     const int* nb = mesh::kCornerNeighbors[k];
-    const Vec3 p = Pos(m, h[k]);
-    s += Dot(Sub(Pos(m, h[nb[0]]), p), Cross(Sub(Pos(m, h[nb[1]]), p), Sub(Pos(m, h[nb[2]]), p)));
+    const Vec3& p = y[h[k]];
+    s += Dot(Sub(y[h[nb[0]]], p), Cross(Sub(y[h[nb[1]]], p), Sub(y[h[nb[2]]], p)));
   }
   return s > 0;
 }
+
+double SplitSj(const std::array<Vec3, 16>& y, const std::array<int, 8>& h) {
+  quality::HexPoints p;
+  for (int k = 0; k < 8; ++k) p[k] = y[h[k]];
+  return quality::ScaledJacobian(p);
+}
+
+/** A split whose worst part is at or below this is not made. */
+constexpr double kSplitMinSj = 1e-3;
+constexpr double kHuge = 1e300;
 
 }  // namespace
 
@@ -348,35 +359,61 @@ PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
     if (fi < 0) continue;
     const int bface = faces[fi].face;
     std::array<uint32_t, 8> old{};
-    for (int k = 0; k < 8; ++k) old[k] = m.hexes[8 * h + k];
+    std::array<Vec3, 8> x{};
+    for (int k = 0; k < 8; ++k) old[k] = m.hexes[8 * h + k], x[k] = Pos(m, old[k]);
     Vec3 centre{0, 0, 0}, fcentre{0, 0, 0};
     for (int k = 0; k < 8; ++k)
-      for (int a = 0; a < 3; ++a) centre[a] += Pos(m, old[k])[a] / 8;
+      for (int a = 0; a < 3; ++a) centre[a] += x[k][a] / 8;
     bool on_face[8] = {};
     for (int k = 0; k < 4; ++k) {
       on_face[mesh::kHexFaces[bface][k]] = true;
-      for (int a = 0; a < 3; ++a) fcentre[a] += Pos(m, old[mesh::kHexFaces[bface][k]])[a] / 4;
+      for (int a = 0; a < 3; ++a) fcentre[a] += x[mesh::kHexFaces[bface][k]][a] / 4;
     }
-    std::array<uint32_t, 8> cp{};
-    for (int k = 0; k < 8; ++k) {
-      const Vec3 x = Pos(m, old[k]);
-      const Vec3& to = on_face[k] ? fcentre : centre;
-      Vec3 y;
-      for (int a = 0; a < 3; ++a) y[a] = x[a] + shrink * (to[a] - x[a]);
-      cp[k] = on_face[k] ? add_node(y, NodeKind::kSurface, static_cast<uint32_t>(patch))
-                         : add_node(y, NodeKind::kFree, 0);
-    }
-    for (int k = 0; k < 8; ++k) r.mesh.hexes[8 * h + k] = cp[k];
-    for (int fc = 0; fc < 6; ++fc) {
-      if (fc == bface) continue;
-      std::array<uint32_t, 8> nh{};
-      for (int k = 0; k < 4; ++k) {
-        nh[k] = cp[mesh::kHexFaces[fc][k]];
-        nh[k + 4] = old[mesh::kHexFaces[fc][k]];
+    // The copies at `t` of the way to the centres, and the six hexes they make (corners 0-7
+    // of the shrunk hex are 0-7 of `y`, the old corners 8-15), each oriented positively.
+    std::array<Vec3, 16> y{};
+    std::array<std::array<int, 8>, 6> split{};
+    auto place = [&](double t) {
+      for (int k = 0; k < 8; ++k) {
+        const Vec3& to = on_face[k] ? fcentre : centre;
+        for (int a = 0; a < 3; ++a) y[k][a] = x[k][a] + t * (to[a] - x[k][a]);
+        y[k + 8] = x[k];
       }
-      if (!PositiveHex(r.mesh, nh))
-        for (int k = 0; k < 4; ++k) std::swap(nh[k], nh[k + 4]);
-      r.mesh.hexes.insert(r.mesh.hexes.end(), nh.begin(), nh.end());
+      double worst = kHuge;
+      for (int fc = 0; fc < 6; ++fc) {
+        std::array<int, 8>& nh = split[fc];
+        for (int k = 0; k < 8; ++k) nh[k] = fc == bface ? k : mesh::kHexFaces[fc][k % 4] + (k < 4 ? 0 : 8);
+        if (fc != bface && !PositiveHex(y, nh))
+          for (int k = 0; k < 4; ++k) std::swap(nh[k], nh[k + 4]);
+        worst = std::min(worst, SplitSj(y, nh));
+      }
+      return worst;
+    };
+    // The given shrink first; a hex whose six parts would not all be positive tries others
+    // and is left alone when none works (the smoothing after cannot untangle a bad start).
+    double best_t = shrink, best = place(shrink);
+    for (double t : {0.25, 0.55, 0.15, 0.7})
+      if (best <= kSplitMinSj) {
+        const double q = place(t);
+        if (q > best) best = q, best_t = t;
+      }
+    if (!(best > kSplitMinSj)) {
+      ++r.skipped_hexes;
+      continue;
+    }
+    place(best_t);
+    std::array<uint32_t, 16> id{};
+    for (int k = 0; k < 8; ++k) {
+      id[k] = on_face[k] ? add_node(y[k], NodeKind::kSurface, static_cast<uint32_t>(patch))
+                         : add_node(y[k], NodeKind::kFree, 0);
+      id[k + 8] = old[k];
+    }
+    for (int fc = 0; fc < 6; ++fc) {
+      if (fc == bface) {
+        for (int k = 0; k < 8; ++k) r.mesh.hexes[8 * h + k] = id[k];
+        continue;
+      }
+      for (int k : split[fc]) r.mesh.hexes.push_back(id[k]);
       if (!m.level.empty()) r.mesh.level.push_back(m.level[h]);
       if (!m.origin.empty()) r.mesh.origin.push_back(m.origin[h]);
       if (!m.templ.empty()) r.mesh.templ.push_back(m.templ[h]);

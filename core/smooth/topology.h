@@ -52,6 +52,9 @@ struct PillowResult {
   mesh::NodeConstraints constraints;
   std::size_t added_hexes = 0;
   std::size_t added_nodes = 0;
+  /// SplitThreeOnCurve: hexes of the pattern left alone because no placement of the copies
+  /// kept all six parts positive.
+  std::size_t skipped_hexes = 0;
 };
 
 /// Boundary pillowing of the faces `region` (indices into BoundaryFaces(m)): every node v of
@@ -76,7 +79,9 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
 /// other faces, so the boundary quad becomes five quads and the straight angle at the
 /// middle curve node is split between two of them. Conforming: every face the neighbours
 /// see is unchanged. Hexes that do not fit the pattern are left alone (added_hexes counts
-/// what was added: 5 per split hex).
+/// what was added: 5 per split hex), and so is a hex for which neither `shrink` nor a few
+/// other fractions (0.25, 0.55, 0.15, 0.7) keep all six parts above a scaled Jacobian of
+/// 0.001 (skipped_hexes): the smoothing after cannot be relied on to untangle them.
 PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
                                const features::Features& f, const std::vector<uint32_t>& hexes,
                                double shrink);

@@ -292,8 +292,7 @@ TEST(PipelineMatched, MechTestChainRetriesMergeNoPatches) {
 // each had 2 such nodes (every element positive, the boundary overlapping itself). The
 // quality stage pulls such nodes back and fits them with a guard (u_block needs the node
 // side of it, dragknob also the quad side); counted here the way the judge counts them.
-void ExpectBoundaryNeverOnItself(const std::string& name) {
-  Pipeline p;
+void ExpectBoundaryNeverOnItself(const std::string& name, Pipeline& p) {
   RunExperimental(name, Stage::kFinal, &p);
   const HexMesh& m = p.MeshOf(Stage::kFinal);
   const std::vector<uint32_t> q = mesh::BoundaryQuads(m);
@@ -341,8 +340,24 @@ void ExpectBoundaryNeverOnItself(const std::string& name) {
   EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u) << name;
 }
 
-TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItself) { ExpectBoundaryNeverOnItself("u_block.stl"); }
-TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItself) { ExpectBoundaryNeverOnItself("dragknob.stl"); }
+// Also on u_block (one final run for both): the insertion at three-on-curve faces is tried
+// and smoothed again from the result. That rerun once ended with 156 inverted elements (the
+// fit took the split's side hexes for buffer hexes, and snapping the nodes the first run left
+// off the STL refolded 276 elements); now it must end with none, whether it is kept or not.
+TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheSplitRerunStaysValid) {
+  Pipeline p;
+  ExpectBoundaryNeverOnItself("u_block.stl", p);
+  const Warning* split = nullptr;
+  for (const Warning& w : p.Warnings())
+    if (w.code == "curve_split" || w.code == "curve_split_rejected") split = &w;
+  ASSERT_NE(split, nullptr) << "u_block has three-on-curve faces: the insertion was not tried";
+  std::printf("u_block: %s: %s\n", split->code.c_str(), split->message.c_str());
+  EXPECT_NE(split->message.find(": inverted 0 -> 0,"), std::string::npos) << split->message;
+}
+TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItself) {
+  Pipeline p;
+  ExpectBoundaryNeverOnItself("dragknob.stl", p);
+}
 
 }  // namespace
 }  // namespace hex::pipeline

@@ -780,6 +780,38 @@ TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
   for (const ImproveResult* r : {&fixed, &nearest}) ExpectValidFit(*r, fb);
 }
 
+TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
+  // The rerun after a topological repair starts from this stage's own result. Snapping the
+  // nodes the fit left off the surface back onto it refolds what the fit kept valid (the
+  // insertion's rerun on fandisk went from 0 to 236 inverted elements that way); resumed,
+  // they stay pending with the closest point of their patch as target, so nothing is pulled
+  // back again and no node ends farther off.
+  const FoldedBox fb = MakeFoldedBox();
+  const ImproveResult first = FitOnly(fb, [](ImproveOptions& o) { o.fit_nearest = false; });
+  ASSERT_EQ(first.status, Status::kOk) << first.message;
+  ASSERT_GT(first.stats.off_target_nodes, 0u) << "nothing is left off the surface: the test shows nothing";
+  auto rerun = [&](bool resume) {
+    ImproveOptions o;
+    o.untangle_sweeps = 0;
+    o.repair_topology = false;
+    o.fit_nearest = false;
+    o.resume = resume;
+    return ImproveQuality(first.mesh, first.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, o, nullptr);
+  };
+  const ImproveResult snapped = rerun(false), resumed = rerun(true);
+  ASSERT_EQ(snapped.status, Status::kOk) << snapped.message;
+  ASSERT_EQ(resumed.status, Status::kOk) << resumed.message;
+  std::printf("folded box rerun: %zu nodes off the surface at the start; snapped: %zu pulled back, "
+              "%zu off at the end; resumed: %zu pulled back, %zu off\n",
+              first.stats.off_target_nodes, snapped.stats.fit_retracted, snapped.stats.off_target_nodes,
+              resumed.stats.fit_retracted, resumed.stats.off_target_nodes);
+  EXPECT_GT(snapped.stats.fit_retracted, 0u);  // the snap folded elements again
+  EXPECT_EQ(resumed.stats.fit_retracted, 0u);
+  EXPECT_LE(resumed.stats.off_target_nodes, first.stats.off_target_nodes);
+  ExpectValidFit(resumed, fb);
+  EXPECT_GE(resumed.stats.min_sj_after, first.stats.min_sj_after - 1e-12);
+}
+
 /** Shortest over longest edge of every hex, the smallest of those ratios. */
 double MinEdgeRatio(const HexMesh& m) {
   double worst = INFINITY;
