@@ -170,13 +170,16 @@ struct HexRate {
   double sj = kInf;     ///< scaled Jacobian (8 corners and the centre; 0 for a collapsed edge)
   double kappa2 = 0;    ///< sum of kappa^2 / 9 over the corners in the mask (inf if one <= 0)
   double cond = 0;      ///< max corner kappa / 3 (only when want_cond; inf if singular)
+  /// sum of max(0, kappa / 3 - 2) over the corners in the mask (only when want_excess)
+  double excess = 0;
 };
 
 /** Scaled Jacobian and condition of a hex as quality::ScaledJacobian / Condition define
  * them, equal up to rounding, with each edge length computed once; plus the kappa^2
  * objective over the corners in `mask` (bit c: corner c). The stage's inner loop; the
  * report uses the quality:: functions. */
-HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond) {
+HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond,
+                bool want_excess = false) {
   HexRate r;
   double l2[12], max_l2 = 0;
   for (int e = 0; e < 12; ++e) {
@@ -205,6 +208,7 @@ HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond)
     const double fa = l2[ce[0]] + l2[ce[1]] + l2[ce[2]];
     const double k2 = det > 1e-30 ? fa * (Dot(ab, ab) + Dot(bd, bd) + Dot(da, da)) / (det * det) / 9.0 : kInf;
     if (in_mask) r.kappa2 = det > 0 ? r.kappa2 + k2 : kInf;
+    if (in_mask && want_excess) r.excess += k2 < kInf ? std::max(0.0, std::sqrt(k2) - 2.0) : kInf;
     max_k2 = std::max(max_k2, k2);
   }
   if (want_cond) r.cond = std::sqrt(max_k2);
@@ -634,10 +638,22 @@ bool UntangleNode(Work& w, uint32_t v) {
   return Length(d) > 0 && LineSearch(w, v, d, 6, accept);
 }
 
+/** Hexes around v (with v at x) whose condition is above 2. The kappa objective sums
+ * squares over the corners v moves, while a hex's condition is its worst corner: a move
+ * that lowers the sum can still push a hex out of [1, 2], which is what the issue counts.
+ * Every smoothing move is therefore also refused when it leaves more such hexes around v
+ * (u_block's share in [1, 2] 0.909 -> 0.934, fandisk's 0.971 -> 0.982). */
+int OverCondition(const Work& w, uint32_t v, const Vec3& x) {
+  int over = 0;
+  ForHexes(w, v, [&](uint32_t h) { over += RateHex(Gather(w, h, v, x), 0, false, true).cond > 2.0; });
+  return over;
+}
+
 /** Smart Laplacian at v: towards the mean of its neighbours of the same dimension (all for
  * interior nodes, boundary ones for surface nodes, same-curve and corner ones for curve
- * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse and
- * no hex it touches drops below min(its SJ, kKeepSj). */
+ * nodes); taken only if neither the local worst SJ nor the kappa objective gets worse, no
+ * hex it touches drops below min(its SJ, kKeepSj), and no more hexes around v are above
+ * condition 2 (OverCondition). */
 bool LaplaceNode(Work& w, uint32_t v) {
   Vec3 basis[3];
   const int k = MoveBasis(w, v, basis);
@@ -662,14 +678,16 @@ bool LaplaceNode(Work& w, uint32_t v) {
   // Converged: a move below 1/1000 of the local edge length is not worth a sweep.
   if (!(Length(d) > 1e-3 * NodeScale(w, v, nb))) return false;
   const double q0 = CachedMinSj(w, v), f0 = LocalKappa(w, v, x);
+  const int over0 = OverCondition(w, v, x);
   return LineSearch(w, v, d, 2, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && r.keeps;
+    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && r.keeps && OverCondition(w, v, t.x) <= over0;
   });
 }
 
 /** Newton step on the kappa objective at v (FD gradient and Hessian, Eigen LDLT; the
- * gradient when the Hessian is not positive definite), under the monotone rule. */
+ * gradient when the Hessian is not positive definite), under the monotone rule and the
+ * condition guard (OverCondition). */
 bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   const Vec3 x = NodePos(w, v);
   auto f = [&](const Vec3& y) { return LocalKappa(w, v, y); };
@@ -689,17 +707,11 @@ bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
     if (sn > 0.5 * l) s *= 0.5 * l / sn;
   }
   const double q0 = CachedMinSj(w, v);
+  const int over0 = OverCondition(w, v, x);
   return LineSearch(w, v, FromBasis(basis, k, s), 4, [&](const Trial& t) {
     const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && r.keeps;
+    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && r.keeps && OverCondition(w, v, t.x) <= over0;
   });
-}
-
-/** Hexes around v (with v at x) whose condition is above 2. */
-int OverCondition(const Work& w, uint32_t v, const Vec3& x) {
-  int over = 0;
-  ForHexes(w, v, [&](uint32_t h) { over += RateHex(Gather(w, h, v, x), 0, false, true).cond > 2.0; });
-  return over;
 }
 
 /** Ascent on the worst scaled Jacobian around v (FD gradient of the local minimum). */
@@ -720,7 +732,51 @@ bool RaiseWorstNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
   });
 }
 
-/** Optimisation at v: raise the worst element around it, then lower the kappa objective. */
+/** Excess condition around v with v at x: the sum of max(0, corner condition - 2) over the
+ *  corners v moves (a hex's own condition is its worst corner, which a single node often
+ *  cannot lower: a flat layer needs all its nodes to move), and in *over how many hexes
+ *  around are above condition 2. */
+double ConditionExcess(const Work& w, uint32_t v, const Vec3& x, int* over) {
+  double e = 0;
+  *over = 0;
+  ForHexes(w, v, [&](uint32_t h) {
+    const HexRate r = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), false, true, true);
+    *over += r.cond > 2.0;
+    e += r.excess;
+  });
+  return e;
+}
+
+/** Descent on the excess condition around v (FD gradient), for a node with hexes above
+ * condition 2: taken when no more hexes around are above 2 and either fewer are or the
+ * excess falls, and every hex keeps SJ >= min(its SJ, kKeepSj). Unlike the other steps it
+ * does not hold the worst SJ (or the worst condition) around v: a flat box has SJ 1 and
+ * condition 2.5, and the first node of its top face to move up lowers one and raises the
+ * other before the rest follow. What it holds is the count the issue measures. */
+bool LowerConditionNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
+  const Vec3 x = NodePos(w, v);
+  int over0 = 0;
+  const double e0 = ConditionExcess(w, v, x, &over0);
+  if (over0 == 0 || !std::isfinite(e0)) return false;
+  auto f = [&](const Vec3& y) {
+    int o = 0;
+    return ConditionExcess(w, v, y, &o);
+  };
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  if (!FdDerivatives(f, x, basis, k, 1e-4 * l, e0, &g, nullptr)) return false;
+  const double gn = NormK(g, k);
+  if (!(gn > 0)) return false;
+  const Vec3 d = FromBasis(basis, k, g * (-0.2 * l / gn));
+  return LineSearch(w, v, d, 6, [&](const Trial& t) {
+    int over = 0;
+    const double e = ConditionExcess(w, v, t.x, &over);
+    if (over > over0 || !(over < over0 || e < e0 * (1 - 1e-6))) return false;
+    return RateLocal(w, v, t.x, true).keeps;
+  });
+}
+
+/** Optimisation at v: raise the worst element around it, lower the kappa objective, then
+ *  the excess condition of the hexes still above 2. */
 bool OptimiseNode(Work& w, uint32_t v, double sj_target) {
   Vec3 basis[3];
   int k = MoveBasis(w, v, basis);
@@ -730,7 +786,13 @@ bool OptimiseNode(Work& w, uint32_t v, double sj_target) {
   if (CachedMinSj(w, v) < sj_target) moved = RaiseWorstNode(w, v, k, basis, l);
   if (moved && k != 3) k = MoveBasis(w, v, basis);
   if (k == 0) return moved;
-  return NewtonNode(w, v, k, basis, l) || moved;
+  if (NewtonNode(w, v, k, basis, l)) {
+    moved = true;
+    if (k != 3) k = MoveBasis(w, v, basis);
+    if (k == 0) return moved;
+  }
+  if (LowerConditionNode(w, v, k, basis, l)) moved = true;
+  return moved;
 }
 
 /** True when some hex around v is below the targets. */

@@ -8,7 +8,8 @@
 //     never adds an inverted element;
 //  2. smart Laplacian: a node moves to its neighbours' average (tangential part for
 //     boundary nodes) only if the local worst scaled Jacobian does not drop, the condition
-//     objective falls, and no hex it touches drops below min(its SJ, 0.5);
+//     objective falls, no hex it touches drops below min(its SJ, 0.5), and no more hexes
+//     around it end above condition 2;
 //  3. optimisation: per node, a damped Newton step (Eigen, finite-difference gradient and
 //     Hessian in the node's 3, 2 or 1 free directions) on sum of kappa^2 over the corner
 //     matrices it moves, and an ascent step on the worst scaled Jacobian around it; the

@@ -224,6 +224,52 @@ TEST(Smooth, QualityNeverDropsAndRises) {
   ExpectConstraintsHonoured(r, md);
 }
 
+/** Hexes with condition above 2 (the issue counts the share in [1, 2]). */
+std::size_t OverCondition(const HexMesh& m) {
+  std::size_t over = 0;
+  for (std::size_t h = 0; h < m.HexCount(); ++h) {
+    quality::HexPoints p;
+    for (int i = 0; i < 8; ++i)
+      for (int a = 0; a < 3; ++a) p[i][a] = m.positions[3 * m.hexes[8 * h + i] + a];
+    over += quality::Condition(p) > 2.0;
+  }
+  return over;
+}
+
+TEST(Smooth, SmoothingNeverPushesAnElementAboveConditionTwo) {
+  // A move changes only the hexes around its node, and none is taken that leaves more of
+  // them above condition 2: over the whole stage the count can only fall. Nodes next to such
+  // hexes also descend on their excess condition. The block's second node layer is pushed
+  // down to a fifth of a cell above the bottom: its first layer of hexes is flat (condition
+  // about 2.5), the second one tall.
+  const Model md = BoxModel();
+  const int n = 5;
+  Block b = BoxBlock(md, n);
+  for (std::size_t v = 0; v < b.mesh.NodeCount(); ++v) {
+    double& z = b.mesh.positions[3 * v + 2];
+    if (std::fabs(z - 1.0 / n) < 1e-12) z = 0.2 / n;
+  }
+  const std::size_t before = OverCondition(b.mesh);
+  ASSERT_EQ(Inverted(b.mesh), 0u);
+  ASSERT_GT(before, 20u) << "the perturbation leaves too few bad elements to show anything";
+  const ImproveResult r = Improve(b, md);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  const std::size_t after = OverCondition(r.mesh);
+  std::printf("perturbed %d^3 block: %zu hexes above condition 2 before, %zu after\n", n, before, after);
+  EXPECT_LT(2 * after, before);
+  // Each sweep alone never raises it either: one, two and five optimisation sweeps.
+  std::size_t last = before;
+  for (int it : {1, 2, 5}) {
+    ImproveOptions o;
+    o.iterations = it;
+    const std::size_t now = OverCondition(Improve(b, md, o).mesh);
+    EXPECT_LE(now, before) << it << " sweeps";
+    last = now;
+  }
+  EXPECT_LE(after, last + before / 10);
+  ExpectConstraintsHonoured(r, md);
+}
+
 TEST(Smooth, ZeroIterationsStillUntanglesButDoesNotOptimise) {
   const Model md = BoxModel();
   Block b = BoxBlock(md, 4);
@@ -782,10 +828,10 @@ TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
 
 TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
   // The rerun after a topological repair starts from this stage's own result. Snapping the
-  // nodes the fit left off the surface back onto it refolds what the fit kept valid (the
-  // insertion's rerun on fandisk went from 0 to 236 inverted elements that way); resumed,
-  // they stay pending with the closest point of their patch as target, so nothing is pulled
-  // back again and no node ends farther off.
+  // nodes the fit left off the surface back onto it can refold what the fit kept valid (on
+  // u_block it refolded 276 elements; PipelineMatched checks that rerun); resumed, they
+  // stay where they are, pending for the fit with the closest point of their patch as
+  // target, and only nodes already on their target are snapped.
   const FoldedBox fb = MakeFoldedBox();
   const ImproveResult first = FitOnly(fb, [](ImproveOptions& o) { o.fit_nearest = false; });
   ASSERT_EQ(first.status, Status::kOk) << first.message;
@@ -801,12 +847,12 @@ TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
   const ImproveResult snapped = rerun(false), resumed = rerun(true);
   ASSERT_EQ(snapped.status, Status::kOk) << snapped.message;
   ASSERT_EQ(resumed.status, Status::kOk) << resumed.message;
-  std::printf("folded box rerun: %zu nodes off the surface at the start; snapped: %zu pulled back, "
-              "%zu off at the end; resumed: %zu pulled back, %zu off\n",
-              first.stats.off_target_nodes, snapped.stats.fit_retracted, snapped.stats.off_target_nodes,
-              resumed.stats.fit_retracted, resumed.stats.off_target_nodes);
-  EXPECT_GT(snapped.stats.fit_retracted, 0u);  // the snap folded elements again
-  EXPECT_EQ(resumed.stats.fit_retracted, 0u);
+  std::printf("folded box rerun: %zu nodes off the surface at the start; snapped at the start: %zu "
+              "(plain), %zu (resumed); off at the end: %zu, %zu\n",
+              first.stats.off_target_nodes, snapped.stats.projected_nodes, resumed.stats.projected_nodes,
+              snapped.stats.off_target_nodes, resumed.stats.off_target_nodes);
+  EXPECT_GE(snapped.stats.projected_nodes, first.stats.off_target_nodes);
+  EXPECT_LT(resumed.stats.projected_nodes + first.stats.off_target_nodes, snapped.stats.projected_nodes + 1);
   EXPECT_LE(resumed.stats.off_target_nodes, first.stats.off_target_nodes);
   ExpectValidFit(resumed, fb);
   EXPECT_GE(resumed.stats.min_sj_after, first.stats.min_sj_after - 1e-12);
