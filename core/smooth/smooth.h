@@ -13,7 +13,9 @@
 //  3. optimisation: per node, a damped Newton step (Eigen, finite-difference gradient and
 //     Hessian in the node's 3, 2 or 1 free directions) on sum of kappa^2 over the corner
 //     matrices it moves, and an ascent step on the worst scaled Jacobian around it; the
-//     same monotone acceptance rule;
+//     same monotone acceptance rule; then, next to hexes above condition 2, a descent on
+//     their excess (sum of max(0, corner condition - 2)), which never adds such a hex and
+//     keeps every hex at SJ >= min(its SJ, 0.5);
 //  4. topological repair (topology.h): insertion at boundary faces with three nodes on one
 //     CL, then pillowing under SF patches, each kept only if it improves the result.
 // Surface nodes are re-projected onto their SF patch (patch-restricted closest point),
