@@ -235,15 +235,17 @@ struct LocalRate {
   double min_sj = kInf;
   double kappa = 0;
   bool keeps = true;  ///< every hex keeps SJ >= min(its current SJ, kKeepSj) (with want_sj)
+  int over = 0;       ///< hexes above condition 2 (with want_over)
 };
 
-LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj) {
+LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj, bool want_over = false) {
   LocalRate r;
   ForHexes(w, v, [&](uint32_t h) {
-    const HexRate hr = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), want_sj, false);
+    const HexRate hr = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), want_sj, want_over);
     r.min_sj = std::min(r.min_sj, hr.sj);
     r.keeps = r.keeps && hr.sj >= std::min(w.sj[h], kKeepSj);
     r.kappa = r.kappa < kInf ? r.kappa + hr.kappa2 : kInf;
+    r.over += want_over && hr.cond > 2.0;
   });
   return r;
 }
@@ -678,10 +680,12 @@ bool LaplaceNode(Work& w, uint32_t v) {
   // Converged: a move below 1/1000 of the local edge length is not worth a sweep.
   if (!(Length(d) > 1e-3 * NodeScale(w, v, nb))) return false;
   const double q0 = CachedMinSj(w, v), f0 = LocalKappa(w, v, x);
-  const int over0 = OverCondition(w, v, x);
+  int over0 = -1;  // counted when a trial first gets that far
   return LineSearch(w, v, d, 2, [&](const Trial& t) {
-    const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && r.keeps && OverCondition(w, v, t.x) <= over0;
+    const LocalRate r = RateLocal(w, v, t.x, true, true);
+    if (!(r.min_sj >= q0 && r.kappa < f0 * (1 - 1e-6) && r.keeps)) return false;
+    if (over0 < 0) over0 = OverCondition(w, v, x);
+    return r.over <= over0;
   });
 }
 
@@ -707,10 +711,12 @@ bool NewtonNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
     if (sn > 0.5 * l) s *= 0.5 * l / sn;
   }
   const double q0 = CachedMinSj(w, v);
-  const int over0 = OverCondition(w, v, x);
+  int over0 = -1;  // counted when a trial first gets that far
   return LineSearch(w, v, FromBasis(basis, k, s), 4, [&](const Trial& t) {
-    const LocalRate r = RateLocal(w, v, t.x, true);
-    return r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && r.keeps && OverCondition(w, v, t.x) <= over0;
+    const LocalRate r = RateLocal(w, v, t.x, true, true);
+    if (!(r.kappa < f0 * (1 - 1e-6) && r.min_sj >= q0 && r.keeps)) return false;
+    if (over0 < 0) over0 = OverCondition(w, v, x);
+    return r.over <= over0;
   });
 }
 
@@ -754,6 +760,9 @@ double ConditionExcess(const Work& w, uint32_t v, const Vec3& x, int* over) {
  * condition 2.5, and the first node of its top face to move up lowers one and raises the
  * other before the rest follow. What it holds is the count the issue measures. */
 bool LowerConditionNode(Work& w, uint32_t v, int k, const Vec3* basis, double l) {
+  bool any = false;  // from the per-hex cache first: most nodes visited have none
+  ForHexes(w, v, [&](uint32_t h) { any = any || w.cond[h] >= 2.0f; });
+  if (!any) return false;
   const Vec3 x = NodePos(w, v);
   int over0 = 0;
   const double e0 = ConditionExcess(w, v, x, &over0);
