@@ -1476,6 +1476,19 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   *r = std::move(*r2);
 }
 
+/** Steps 1-3 again on the mesh a topological repair made of r's: resumed from r (the nodes
+ *  its fit left off the STL stay pending), in the order and with the contact guard that gave
+ *  r, with no further repair. */
+ImproveResult RerunAfterRepair(const PillowResult& p, const Surface& s, const features::Features& f,
+                               const geometry::Bvh& bvh, const ImproveOptions& o, const ImproveResult& r) {
+  ImproveOptions again = o;
+  again.repair_topology = false;
+  again.resume = true;
+  again.fit_first = r.stats.fit_first;
+  again.contact_guard = r.stats.contact_guard;
+  return ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
+}
+
 /** Whether the re-smoothed result r2 of a topological repair is better than r: fewer
  * inverted elements, or as many with a higher minimum scaled Jacobian that costs neither
  * mean scaled Jacobian nor share of condition in [1, 2] (one bad element split into six
@@ -1504,12 +1517,7 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
                    const ImproveOptions& o, const std::vector<uint32_t>& hexes, ImproveResult* r) {
   PillowResult p = SplitThreeOnCurve(r->mesh, r->constraints, f, hexes, o.split_shrink);
   if (p.status != Status::kOk || p.added_hexes == 0) return;
-  ImproveOptions again = o;
-  again.repair_topology = false;
-  again.resume = true;
-  again.fit_first = r->stats.fit_first;  // the order that gave the result being repaired
-  again.contact_guard = r->stats.contact_guard;
-  ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
+  ImproveResult r2 = RerunAfterRepair(p, s, f, bvh, o, *r);
   const std::size_t split = p.added_hexes / 5;
   std::string what = std::to_string(split) +
                      " boundary hexes with three face nodes on one CL split by insertion (" +
@@ -1541,10 +1549,7 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
       PatchFaces(BoundaryFaces(r->mesh), r->constraints, d.patches);
   PillowResult p = PillowBoundary(r->mesh, r->constraints, region, o.pillow_depth);
   if (p.status != Status::kOk) return;
-  ImproveOptions again = o;
-  again.repair_topology = false;
-  again.resume = true;
-  ImproveResult r2 = ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
+  ImproveResult r2 = RerunAfterRepair(p, s, f, bvh, o, *r);
   std::string what = std::to_string(d.wrap_hexes.size()) + " elements with two boundary faces at a CL and " +
                      std::to_string(d.three_on_curve_hexes.size()) +
                      " with three face nodes on one CL (scaled Jacobian below the repair threshold); a pillow layer under " +
