@@ -30,6 +30,8 @@ using mesh::NodeKind;
 using quality::HexPoints;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+/// Hex rings around a topological repair that its rerun smooths (RerunAfterRepair).
+constexpr int kRepairRings = 3;
 /** Smoothing and optimisation moves keep every hex they touch at or above the smaller of
  *  its current scaled Jacobian and this: a good element is never traded for a bad one. */
 constexpr double kKeepSj = 0.5;
@@ -71,6 +73,9 @@ struct Work {
   std::vector<uint32_t> bquads;
   std::vector<uint32_t> bq_off, bq_at;  ///< CSR: the boundary quads at each node
   std::vector<uint8_t> on_boundary;
+  /// #N or empty: 1 for a node no step may move (outside the region a rerun after a
+  /// topological repair works on; see RerunAfterRepair).
+  std::vector<uint8_t> frozen;
   const QuadGrid* contact = nullptr;  ///< the guard's quad grid of the running phase (or none)
   bool contact_guard = true;           ///< ImproveOptions::contact_guard
   Projector* proj = nullptr;
@@ -80,6 +85,8 @@ struct Work {
 Vec3 NodePos(const Work& w, uint32_t v) {
   return {w.pos[3 * v], w.pos[3 * v + 1], w.pos[3 * v + 2]};
 }
+
+bool Frozen(const Work& w, uint32_t v) { return !w.frozen.empty() && w.frozen[v]; }
 
 /** Node -> incident hex lists (a hex that repeats a node is listed once). */
 void BuildIncidence(Work& w) {
@@ -325,7 +332,7 @@ double LocalUntangle(const Work& w, uint32_t v, const Vec3& x, double beta) {
 /** The directions node v may move in (orthonormal; 3 free, 2 surface, 1 curve, 0 corner). */
 int MoveBasis(Work& w, uint32_t v, Vec3 basis[3]) {
   const uint8_t k = w.kind[v];
-  if (k == static_cast<uint8_t>(NodeKind::kCorner)) return 0;
+  if (k == static_cast<uint8_t>(NodeKind::kCorner) || Frozen(w, v)) return 0;
   if (k == static_cast<uint8_t>(NodeKind::kFree)) {
     basis[0] = {1, 0, 0};
     basis[1] = {0, 1, 0};
@@ -470,6 +477,17 @@ QuadGrid BuildQuadGrid(const Work& w) {
   return g;
 }
 
+/** True when p is farther than r from the bounding box of quad (a, b, c, d) in some axis:
+ *  then it is farther than r from the quad (QuadDistance's cheap pre-test). */
+bool OutsideBox(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d, double r) {
+  for (int k = 0; k < 3; ++k) {
+    const double lo = std::min(std::min(a[k], b[k]), std::min(c[k], d[k]));
+    const double hi = std::max(std::max(a[k], b[k]), std::max(c[k], d[k]));
+    if (p[k] < lo - r || p[k] > hi + r) return true;
+  }
+  return false;
+}
+
 /** Distance from p to quad (a, b, c, d) as two triangles. */
 double QuadDistance(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
   const Vec3 x = geometry::internal::ClosestPointOnTriangle(p, a, b, c).point;
@@ -489,8 +507,8 @@ bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double
   for (; it != g.items.end() && it->first == GridKey(g, y); ++it) {
     const uint32_t* q = &w.bquads[4 * it->second];
     if (std::find(q, q + 4, v) != q + 4) continue;
-    if (QuadDistance(y, NodePos(w, q[0]), NodePos(w, q[1]), NodePos(w, q[2]), NodePos(w, q[3])) < reach)
-      return true;
+    const Vec3 a = NodePos(w, q[0]), b = NodePos(w, q[1]), c = NodePos(w, q[2]), d = NodePos(w, q[3]);
+    if (!OutsideBox(y, a, b, c, d, reach) && QuadDistance(y, a, b, c, d) < reach) return true;
   }
   // The quads at v, with v at y, must not come onto another boundary node either.
   for (uint32_t i = w.bq_off[v]; i < w.bq_off[v + 1]; ++i) {
@@ -515,7 +533,9 @@ bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double
           for (; n != g.nodes.end() && n->first == key; ++n) {
             const uint32_t u = n->second;
             if (u == v || std::find(q, q + 4, u) != q + 4) continue;
-            if (QuadDistance(NodePos(w, u), p[0], p[1], p[2], p[3]) < reach) return true;
+            const Vec3 x = NodePos(w, u);
+            if (!OutsideBox(x, p[0], p[1], p[2], p[3], reach) && QuadDistance(x, p[0], p[1], p[2], p[3]) < reach)
+              return true;
           }
         }
   }
@@ -544,13 +564,15 @@ class ContactScope {
 
 /** Tries v + t d for t = 1, 1/2, ... (halvings times); commits the first trial accepted
  * by `accept(trial)` that keeps a boundary node clear of the other boundary quads (Touches,
- * against the running phase's grid w.contact). */
+ * against the running phase's grid w.contact). Both tests are pure, so their order does not
+ * change which trial is taken; the guard, which rarely refuses, runs second (it was a
+ * quarter of u_block's whole run when it ran on every trial). */
 template <class Accept>
 bool LineSearch(Work& w, uint32_t v, const Vec3& d, int halvings, Accept&& accept) {
   double t = 1;
   for (int k = 0; k <= halvings; ++k, t *= 0.5) {
     const Trial tr = Constrain(w, v, Scale(d, t));
-    if (tr.ok && (w.contact == nullptr || !Touches(w, *w.contact, v, tr.x, kContactTol)) && accept(tr)) {
+    if (tr.ok && accept(tr) && (w.contact == nullptr || !Touches(w, *w.contact, v, tr.x, kContactTol))) {
       Commit(w, v, tr);
       return true;
     }
@@ -862,7 +884,7 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
     if (!BufferLayout(w, h)) continue;
     for (int k = 0; k < 4; ++k) {
       const uint32_t o = m.hexes[8 * h + 4 + k];
-      if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree)) inner[o] = m.hexes[8 * h + k];
+      if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree) && !Frozen(w, o)) inner[o] = m.hexes[8 * h + k];
     }
   }
   if (w.pending.empty()) {  // a second call (after untangling) keeps what the first pulled back
@@ -975,7 +997,7 @@ std::size_t FitSweep(Work& w, double floor, bool nearest) {
     return false;
   };
   for (uint32_t v = 0; v < w.kind.size(); ++v) {
-    if (!Pending(w, v)) continue;
+    if (!Pending(w, v) || Frozen(w, v)) continue;
     const Vec3 x = NodePos(w, v);
     const Vec3 t{w.target[3 * v], w.target[3 * v + 1], w.target[3 * v + 2]};
     // Within 1e-6 of the diagonal of the target (halvings converge there, never onto it):
@@ -1168,6 +1190,7 @@ void SnapConstrained(Work& w, const Surface& s, const features::Features& f, dou
       w.target_cpos[v] = w.cpos[v];
       continue;
     }
+    if (Frozen(w, v)) continue;  // ImproveOptions::movable: kept where it is
     if (y != x) ++w.stats->projected_nodes;
     for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
   }
@@ -1229,7 +1252,9 @@ bool ActiveSweeps(Work& w, const ImproveOptions& o, int sweeps, Step&& step,
     std::fill(next.begin(), next.end(), 0);
     std::size_t moves = 0;
     for (uint32_t v = 0; v < n; ++v) {
-      if (!active[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner) || Pending(w, v)) continue;
+      if (!active[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kCorner) || Pending(w, v) ||
+          Frozen(w, v))
+        continue;
       if (!NeedsWork(w, v, o) || !step(v)) continue;
       ++moves;
       MarkRing(w, v, &next);
@@ -1384,6 +1409,12 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     r.status = Status::kInvalidOption;
     return r;
   }
+  if (!o.movable.empty() && o.movable.size() != m.NodeCount()) {
+    r.status = Status::kInvalidOption;
+    r.message = "the movable mask has " + std::to_string(o.movable.size()) + " entries for " +
+                std::to_string(m.NodeCount()) + " nodes";
+    return r;
+  }
   try {
     Projector proj(s, f, bvh);
     Work w;
@@ -1396,6 +1427,10 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     w.proj = &proj;
     w.stats = &r.stats;
     w.contact_guard = o.contact_guard;
+    if (!o.movable.empty()) {
+      w.frozen.resize(m.NodeCount());
+      for (std::size_t v = 0; v < m.NodeCount(); ++v) w.frozen[v] = !o.movable[v];
+    }
     {
       Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
       for (std::size_t v = 0; v < m.NodeCount(); ++v)
@@ -1476,9 +1511,30 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   *r = std::move(*r2);
 }
 
+/** The nodes within `rings` hex rings of what a topological repair changed: the nodes it
+ *  added (ids from `old_nodes` on) and every node of a hex that uses one. */
+std::vector<uint8_t> RepairRegion(const HexMesh& m, std::size_t old_nodes, int rings) {
+  const std::size_t n = m.NodeCount();
+  std::vector<uint8_t> in(n, 0);
+  for (std::size_t v = old_nodes; v < n; ++v) in[v] = 1;
+  for (int ring = 0; ring <= rings; ++ring) {
+    std::vector<uint8_t> grown = in;
+    for (std::size_t h = 0; h < m.HexCount(); ++h) {
+      bool touches = false;
+      for (int i = 0; i < 8 && !touches; ++i) touches = in[m.hexes[8 * h + i]];
+      if (touches)
+        for (int i = 0; i < 8; ++i) grown[m.hexes[8 * h + i]] = 1;
+    }
+    in.swap(grown);
+  }
+  return in;
+}
+
 /** Steps 1-3 again on the mesh a topological repair made of r's: resumed from r (the nodes
  *  its fit left off the STL stay pending), in the order and with the contact guard that gave
- *  r, with no further repair. */
+ *  r, with no further repair, moving only the nodes within kRepairRings rings of the change
+ *  (RepairRegion): the rest of r is already smoothed, and resmoothing all of it cost as much
+ *  as the first run (joint: 23.6 of 55 s) for a result that differed only there. */
 ImproveResult RerunAfterRepair(const PillowResult& p, const Surface& s, const features::Features& f,
                                const geometry::Bvh& bvh, const ImproveOptions& o, const ImproveResult& r) {
   ImproveOptions again = o;
@@ -1486,6 +1542,7 @@ ImproveResult RerunAfterRepair(const PillowResult& p, const Surface& s, const fe
   again.resume = true;
   again.fit_first = r.stats.fit_first;
   again.contact_guard = r.stats.contact_guard;
+  again.movable = RepairRegion(p.mesh, r.mesh.NodeCount(), kRepairRings);
   return ImproveOnce(p.mesh, p.constraints, s, f, bvh, again, nullptr);
 }
 

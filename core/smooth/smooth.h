@@ -27,6 +27,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -91,6 +92,11 @@ struct ImproveOptions {
   /// constrained nodes off their patch, curve or CV are not snapped but stay pending for the
   /// staged fit, with the closest point of their constraint as target.
   bool resume = false;
+  /// #N or empty (all nodes): only the nodes marked 1 move, in every phase (the rest keep
+  /// their position bit for bit, pending or not). The rerun after a topological repair sets
+  /// it to the nodes within 3 hex rings of the change; a caller can smooth one region.
+  /// kInvalidOption when neither empty nor #N.
+  std::vector<uint8_t> movable;
 };
 
 struct ImproveStats {

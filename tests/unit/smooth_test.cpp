@@ -303,6 +303,44 @@ TEST(Smooth, SameInputSameBits) {
   EXPECT_EQ(r1.stats.moves, r2.stats.moves);
 }
 
+// ImproveOptions::movable (the rerun after a topological repair smooths only around it):
+// the nodes it leaves out keep their bits, even off their patch (Perturb puts every
+// boundary node 1e-3 off it, which the stage would otherwise snap), and the nodes it marks
+// are smoothed as usual.
+TEST(Smooth, OnlyMovableNodesMove) {
+  const Model md = BoxModel();
+  const int n = 6;
+  Block b = BoxBlock(md, n);
+  Perturb(&b, n, 0.45);
+  ImproveOptions o;
+  o.movable.assign(b.mesh.NodeCount(), 0);
+  std::size_t marked = 0;
+  for (std::size_t v = 0; v < b.mesh.NodeCount(); ++v)
+    if (b.mesh.positions[3 * v] < 0.5) o.movable[v] = 1, ++marked;
+  ASSERT_GT(marked, 0u);
+  ASSERT_LT(marked, b.mesh.NodeCount());
+  const ImproveResult r = Improve(b, md, o);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  std::size_t moved_in = 0;
+  for (std::size_t v = 0; v < b.mesh.NodeCount(); ++v) {
+    const bool same = std::memcmp(&r.mesh.positions[3 * v], &b.mesh.positions[3 * v], 3 * sizeof(double)) == 0;
+    if (!o.movable[v]) EXPECT_TRUE(same) << "frozen node " << v << " moved";
+    else moved_in += !same;
+  }
+  EXPECT_GT(moved_in, marked / 2);
+  // The whole block smoothed moves the other half too.
+  const ImproveResult all = Improve(b, md);
+  std::size_t moved_out = 0;
+  for (std::size_t v = 0; v < b.mesh.NodeCount(); ++v)
+    moved_out += !o.movable[v] && std::memcmp(&all.mesh.positions[3 * v], &b.mesh.positions[3 * v],
+                                              3 * sizeof(double)) != 0;
+  EXPECT_GT(moved_out, 0u);
+  o.movable.pop_back();
+  const ImproveResult bad = Improve(b, md, o);
+  EXPECT_EQ(bad.status, Status::kInvalidOption);
+  EXPECT_NE(bad.message.find("movable"), std::string::npos) << bad.message;
+}
+
 TEST(Smooth, RejectsBadConstraints) {
   const Model md = BoxModel();
   Block b = BoxBlock(md, 2);
