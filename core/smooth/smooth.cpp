@@ -975,7 +975,7 @@ bool NearestOnConstraint(Work& w, uint32_t v, const Vec3& x, Vec3* p, CurvePos* 
  * on (Touches), is taken. With `nearest`, a node none of those trials can move tries the
  * closest point of its own patch or curve the same way (a node reaching it is on the STL).
  * Returns the number of nodes moved. */
-std::size_t FitSweep(Work& w, double floor, bool nearest) {
+std::size_t FitSweep(Work& w, double floor, bool nearest, std::vector<uint8_t>* moved_out) {
   std::size_t moved = 0;
   const ContactScope guard(w);
   const QuadGrid& grid = guard.grid();
@@ -1014,6 +1014,7 @@ std::size_t FitSweep(Work& w, double floor, bool nearest) {
     if (!taken) continue;
     if (!w.moved[v]) ++w.stats->nodes_moved;
     w.moved[v] = 1;
+    (*moved_out)[v] = 1;
     Rerate(w, v);
     ++moved;
     ++w.stats->moves;
@@ -1021,10 +1022,13 @@ std::size_t FitSweep(Work& w, double floor, bool nearest) {
   return moved;
 }
 
-/** Staged fit, step 3: the free nodes within two rings of a pending node are optimised
- * (OptimiseNode: worst-SJ ascent and the kappa Newton step, monotone), which opens the
- * thin layer under the pending nodes. Returns the number of nodes moved. */
-std::size_t FitRelax(Work& w, double sj_target) {
+/** Staged fit, step 3: the free nodes within two rings of a pending node and in `region`
+ * (within two rings of what moved since the last relaxation) are optimised (OptimiseNode:
+ * worst-SJ ascent, the kappa Newton step and the condition descent, monotone), which opens
+ * the thin layer under the pending nodes; the nodes moved are marked in *moved_out. Returns
+ * their number. */
+std::size_t FitRelax(Work& w, double sj_target, const std::vector<uint8_t>& region,
+                     std::vector<uint8_t>* moved_out) {
   const std::size_t n = w.kind.size();
   const ContactScope guard(w);
   std::vector<uint8_t> ring(n, 0), ring2(n, 0);
@@ -1034,8 +1038,11 @@ std::size_t FitRelax(Work& w, double sj_target) {
     if (ring[v]) MarkRing(w, v, &ring2);
   std::size_t moved = 0;
   for (uint32_t v = 0; v < n; ++v)
-    if (ring2[v] && w.kind[v] == static_cast<uint8_t>(NodeKind::kFree) && OptimiseNode(w, v, sj_target))
+    if (ring2[v] && region[v] && w.kind[v] == static_cast<uint8_t>(NodeKind::kFree) &&
+        OptimiseNode(w, v, sj_target)) {
       ++moved;
+      (*moved_out)[v] = 1;
+    }
   return moved;
 }
 
@@ -1104,8 +1111,14 @@ std::size_t SeparateCoincident(Work& w, double tol, double floor) {
 void FitLoop(Work& w, const ImproveOptions& o) {
   std::size_t best = SIZE_MAX;
   int stalled = 0;
+  const std::size_t n = w.kind.size();
+  // Nodes moved since the last relaxation (all, at the start): only the free nodes within
+  // two rings of one are relaxed again.
+  std::vector<uint8_t> changed(n, 1), region(n), next(n);
   for (int round = 0; round < o.fit_rounds; ++round) {
-    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest);
+    std::fill(next.begin(), next.end(), 0);
+    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, &next);
+    for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || next[v];
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;
     const std::size_t left = static_cast<std::size_t>(std::count(w.pending.begin(), w.pending.end(), 1));
@@ -1114,7 +1127,14 @@ void FitLoop(Work& w, const ImproveOptions& o) {
     stalled = left < best ? 0 : stalled + 1;
     best = std::min(best, left);
     if (stalled >= 3) return;
-    const std::size_t relaxed = FitRelax(w, o.sj_target);
+    std::fill(region.begin(), region.end(), 0);
+    std::fill(next.begin(), next.end(), 0);
+    for (uint32_t v = 0; v < n; ++v)
+      if (changed[v]) MarkRing(w, v, &next);
+    for (uint32_t v = 0; v < n; ++v)
+      if (next[v]) MarkRing(w, v, &region);
+    std::fill(changed.begin(), changed.end(), 0);
+    const std::size_t relaxed = FitRelax(w, o.sj_target, region, &changed);
     w.stats->optimisation_moves += relaxed;
     if (fitted == 0 && relaxed == 0) return;
   }
