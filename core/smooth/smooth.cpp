@@ -11,6 +11,7 @@
 #include <exception>
 #include <limits>
 #include <new>
+#include <optional>
 
 #include "core/geometry/bvh_internal.h"
 #include "core/geometry/vec3.h"
@@ -73,6 +74,7 @@ struct Work {
   std::vector<uint32_t> bquads;
   std::vector<uint32_t> bq_off, bq_at;  ///< CSR: the boundary quads at each node
   std::vector<uint8_t> on_boundary;
+  bool free_on_boundary = false;  ///< some kFree node is on a boundary quad (pillow borders)
   /// #N or empty: 1 for a node no step may move (outside the region a rerun after a
   /// topological repair works on; see RerunAfterRepair).
   std::vector<uint8_t> frozen;
@@ -435,6 +437,30 @@ uint64_t GridKey(const QuadGrid& g, const Vec3& p) {
   return key;
 }
 
+/** Sorts (key, id) pairs made in ascending id order by key, stably: the order std::sort
+ *  gives the pairs, in linear time (LSD radix, 11-bit digits, digits all alike skipped). The
+ *  grid's sort was a tenth of a whole run when it ran with std::sort. */
+void SortByKey(std::vector<std::pair<uint64_t, uint32_t>>* items) {
+  std::vector<std::pair<uint64_t, uint32_t>>& a = *items;
+  std::vector<std::pair<uint64_t, uint32_t>> b(a.size());
+  constexpr int kBits = 11;
+  constexpr uint64_t kMask = (1u << kBits) - 1;
+  std::vector<std::size_t> count(std::size_t{1} << kBits);
+  for (int shift = 0; shift < 64; shift += kBits) {
+    std::fill(count.begin(), count.end(), 0);
+    for (const auto& it : a) ++count[it.first >> shift & kMask];
+    if (a.empty() || count[a[0].first >> shift & kMask] == a.size()) continue;
+    std::size_t sum = 0;
+    for (std::size_t& c : count) {
+      const std::size_t k = c;
+      c = sum;
+      sum += k;
+    }
+    for (const auto& it : a) b[count[it.first >> shift & kMask]++] = it;
+    a.swap(b);
+  }
+}
+
 QuadGrid BuildQuadGrid(const Work& w) {
   QuadGrid g;
   const std::size_t nq = w.bquads.size() / 4;
@@ -470,10 +496,10 @@ QuadGrid BuildQuadGrid(const Work& w) {
           g.items.push_back({GridKey(g, c), static_cast<uint32_t>(q)});
         }
   }
-  std::sort(g.items.begin(), g.items.end());
+  SortByKey(&g.items);
   for (uint32_t v = 0; v < w.on_boundary.size(); ++v)
     if (w.on_boundary[v]) g.nodes.push_back({GridKey(g, NodePos(w, v)), v});
-  std::sort(g.nodes.begin(), g.nodes.end());
+  SortByKey(&g.nodes);
   return g;
 }
 
@@ -1030,7 +1056,10 @@ std::size_t FitSweep(Work& w, double floor, bool nearest, std::vector<uint8_t>* 
 std::size_t FitRelax(Work& w, double sj_target, const std::vector<uint8_t>& region,
                      std::vector<uint8_t>* moved_out) {
   const std::size_t n = w.kind.size();
-  const ContactScope guard(w);
+  // It moves free nodes only, which the contact guard lets through unless they are on the
+  // boundary: the guard's grid (15 % of joint's run, built twice per fit round) only then.
+  std::optional<ContactScope> guard;
+  if (w.free_on_boundary) guard.emplace(w);
   std::vector<uint8_t> ring(n, 0), ring2(n, 0);
   for (uint32_t v = 0; v < n; ++v)
     if (Pending(w, v)) MarkRing(w, v, &ring);
@@ -1469,7 +1498,10 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
         constrained[v] = c.kind[v] != static_cast<uint8_t>(NodeKind::kFree);
       for (const BoundaryFace& bf : BoundaryFaces(m, constrained))
         for (uint32_t v : bf.nodes) w.bquads.push_back(v), w.on_boundary[v] = 1, ++w.bq_off[v + 1];
-      for (std::size_t v = 0; v < m.NodeCount(); ++v) w.bq_off[v + 1] += w.bq_off[v];
+      for (std::size_t v = 0; v < m.NodeCount(); ++v) {
+        w.bq_off[v + 1] += w.bq_off[v];
+        w.free_on_boundary = w.free_on_boundary || (w.on_boundary[v] && !constrained[v]);
+      }
       w.bq_at.resize(w.bquads.size());
       std::vector<uint32_t> fill(w.bq_off.begin(), w.bq_off.end() - 1);
       for (uint32_t i = 0; i < w.bquads.size(); ++i) w.bq_at[fill[w.bquads[i]]++] = i / 4;
