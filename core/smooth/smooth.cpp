@@ -62,6 +62,11 @@ struct Work {
   std::vector<uint32_t> hex_off, inc;  ///< node -> incident hexes (CSR, ascending)
   std::vector<double> sj;              ///< #H current scaled Jacobian (RateHex)
   std::vector<float> cond;             ///< #H current condition (RateHex)
+  /// #8H, per hex corner at the current positions: the signed square of its scaled Jacobian
+  /// and its kappa^2 / 9 (RateHex's out_s / out_k2). A node's move leaves the four corners
+  /// of a hex that are neither it nor its neighbours as they are: RateMoved reads those.
+  std::vector<double> corner_s, corner_k2;
+  std::vector<uint8_t> repeats;        ///< #H, 1 for a hex that lists a node twice (no cache)
   std::vector<uint8_t> moved;          ///< #N, node moved at least once
   /// Staged fit: 1 for a constrained node not yet on its target (it was pulled back off the
   /// STL so that no element is inverted); target and target_cpos hold where it goes.
@@ -188,7 +193,8 @@ struct HexRate {
  * objective over the corners in `mask` (bit c: corner c). The stage's inner loop; the
  * report uses the quality:: functions. */
 HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond,
-                bool want_excess = false) {
+                bool want_excess = false, unsigned fixed = 0, const double* fixed_s = nullptr,
+                const double* fixed_k2 = nullptr, double* out_s = nullptr, double* out_k2 = nullptr) {
   HexRate r;
   double l2[12], max_l2 = 0;
   for (int e = 0; e < 12; ++e) {
@@ -204,6 +210,11 @@ HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond,
   // Jacobians themselves, so one square root at the end replaces twelve.
   double min_s = kInf, max_k2 = 0;
   for (int c = 0; c < 8; ++c) {
+    if (fixed >> c & 1) {  // the caller's values of this corner, as computed below
+      if (want_sj) min_s = std::min(min_s, fixed_s[c]);
+      if (want_cond) max_k2 = std::max(max_k2, fixed_k2[c]);
+      continue;
+    }
     const bool in_mask = mask >> c & 1;
     if (!in_mask && !want_sj && !want_cond) continue;
     const int* n = mesh::kCornerNeighbors[c];
@@ -211,7 +222,11 @@ HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond,
     const Vec3 a = Sub(p[n[0]], p[c]), b = Sub(p[n[1]], p[c]), d = Sub(p[n[2]], p[c]);
     const Vec3 bd = Cross(b, d);
     const double det = Dot(a, bd);
-    if (want_sj) min_s = std::min(min_s, det * std::fabs(det) / (l2[ce[0]] * l2[ce[1]] * l2[ce[2]]));
+    if (want_sj) {
+      const double sc = det * std::fabs(det) / (l2[ce[0]] * l2[ce[1]] * l2[ce[2]]);
+      min_s = std::min(min_s, sc);
+      if (out_s) out_s[c] = sc;
+    }
     if (!in_mask && !want_cond) continue;
     const Vec3 ab = Cross(a, b), da = Cross(d, a);
     const double fa = l2[ce[0]] + l2[ce[1]] + l2[ce[2]];
@@ -219,6 +234,7 @@ HexRate RateHex(const HexPoints& p, unsigned mask, bool want_sj, bool want_cond,
     if (in_mask) r.kappa2 = det > 0 ? r.kappa2 + k2 : kInf;
     if (in_mask && want_excess) r.excess += k2 < kInf ? std::max(0.0, std::sqrt(k2) - 2.0) : kInf;
     max_k2 = std::max(max_k2, k2);
+    if (out_k2) out_k2[c] = k2;
   }
   if (want_cond) r.cond = std::sqrt(max_k2);
   if (!want_sj) return r;
@@ -239,6 +255,25 @@ unsigned MovingCorners(int i) {
   return 1u << i | 1u << n[0] | 1u << n[1] | 1u << n[2];
 }
 
+/** RateHex of hex h with node v at x (the kappa objective over the corners v moves when
+ *  `kappa`), reading the four corners v does not move from the per-corner cache: the same
+ *  bits as computing them, at about half the cost. */
+HexRate RateMoved(const Work& w, uint32_t h, uint32_t v, const Vec3& x, bool kappa, bool want_sj,
+                  bool want_cond, bool want_excess = false) {
+  const unsigned moving = MovingCorners(LocalIndex(w, h, v));
+  const unsigned fixed = w.repeats[h] ? 0u : ~moving & 0xffu;
+  return RateHex(Gather(w, h, v, x), kappa ? moving : 0u, want_sj, want_cond, want_excess, fixed,
+                 &w.corner_s[8 * h], &w.corner_k2[8 * h]);
+}
+
+/** Rates hex h at the current positions into w.sj, w.cond and the per-corner cache. */
+void RateInto(Work& w, uint32_t h) {
+  const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true, false, 0, nullptr, nullptr,
+                            &w.corner_s[8 * h], &w.corner_k2[8 * h]);
+  w.sj[h] = r.sj;
+  w.cond[h] = static_cast<float>(r.cond);
+}
+
 /** Local quality around v with v at x: worst scaled Jacobian and the kappa objective. */
 struct LocalRate {
   double min_sj = kInf;
@@ -250,7 +285,7 @@ struct LocalRate {
 LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj, bool want_over = false) {
   LocalRate r;
   ForHexes(w, v, [&](uint32_t h) {
-    const HexRate hr = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), want_sj, want_over);
+    const HexRate hr = RateMoved(w, h, v, x, true, want_sj, want_over);
     r.min_sj = std::min(r.min_sj, hr.sj);
     r.keeps = r.keeps && hr.sj >= std::min(w.sj[h], kKeepSj);
     r.kappa = r.kappa < kInf ? r.kappa + hr.kappa2 : kInf;
@@ -262,7 +297,7 @@ LocalRate RateLocal(const Work& w, uint32_t v, const Vec3& x, bool want_sj, bool
 /** Minimum scaled Jacobian of the hexes around v with v at x. */
 double LocalMinSj(const Work& w, uint32_t v, const Vec3& x) {
   double q = kInf;
-  ForHexes(w, v, [&](uint32_t h) { q = std::min(q, RateHex(Gather(w, h, v, x), 0, true, false).sj); });
+  ForHexes(w, v, [&](uint32_t h) { q = std::min(q, RateMoved(w, h, v, x, false, true, false).sj); });
   return q;
 }
 
@@ -284,7 +319,7 @@ struct Around {
 Around RateAround(const Work& w, uint32_t v, const Vec3& x, double floor) {
   Around a;
   ForHexes(w, v, [&](uint32_t h) {
-    const double q = RateHex(Gather(w, h, v, x), 0, true, false).sj;
+    const double q = RateMoved(w, h, v, x, false, true, false).sj;
     a.inverted += q <= kFoldSj;  // inverted or degenerate: what untangling works on
     a.min_sj = std::min(a.min_sj, q);
     a.keeps = a.keeps && q >= std::min(w.sj[h], floor);
@@ -390,11 +425,7 @@ Trial Constrain(Work& w, uint32_t v, const Vec3& d) {
 
 /** Rates the hexes around v again (after v moved). */
 void Rerate(Work& w, uint32_t v) {
-  ForHexes(w, v, [&](uint32_t h) {
-    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
-    w.sj[h] = r.sj;
-    w.cond[h] = static_cast<float>(r.cond);
-  });
+  ForHexes(w, v, [&](uint32_t h) { RateInto(w, h); });
 }
 
 /** True when v at y leaves every hex around it with SJ > above and, unless only_above,
@@ -403,7 +434,7 @@ bool KeepsHexes(const Work& w, uint32_t v, const Vec3& y, double above, double f
   bool ok = true;
   ForHexes(w, v, [&](uint32_t h) {
     if (!ok) return;
-    const double q = RateHex(Gather(w, h, v, y), 0, true, false).sj;
+    const double q = RateMoved(w, h, v, y, false, true, false).sj;
     ok = q > above && (only_above || q >= std::min(w.sj[h], floor));
   });
   return ok;
@@ -695,7 +726,7 @@ bool UntangleNode(Work& w, uint32_t v) {
  * (u_block's share in [1, 2] 0.909 -> 0.934, fandisk's 0.971 -> 0.982). */
 int OverCondition(const Work& w, uint32_t v, const Vec3& x) {
   int over = 0;
-  ForHexes(w, v, [&](uint32_t h) { over += RateHex(Gather(w, h, v, x), 0, false, true).cond > 2.0; });
+  ForHexes(w, v, [&](uint32_t h) { over += RateMoved(w, h, v, x, false, false, true).cond > 2.0; });
   return over;
 }
 
@@ -794,7 +825,7 @@ double ConditionExcess(const Work& w, uint32_t v, const Vec3& x, int* over) {
   double e = 0;
   *over = 0;
   ForHexes(w, v, [&](uint32_t h) {
-    const HexRate r = RateHex(Gather(w, h, v, x), MovingCorners(LocalIndex(w, h, v)), false, true, true);
+    const HexRate r = RateMoved(w, h, v, x, true, false, true, true);
     *over += r.cond > 2.0;
     e += r.excess;
   });
@@ -1250,10 +1281,14 @@ void RateAll(Work& w) {
   const std::size_t nh = w.m->HexCount();
   w.sj.resize(nh);
   w.cond.resize(nh);
+  w.corner_s.resize(8 * nh);
+  w.corner_k2.resize(8 * nh);
+  w.repeats.assign(nh, 0);
   for (uint32_t h = 0; h < nh; ++h) {
-    const HexRate r = RateHex(Gather(w, h, UINT32_MAX, {}), 0, true, true);
-    w.sj[h] = r.sj;
-    w.cond[h] = static_cast<float>(r.cond);
+    const uint32_t* c = &w.m->hexes[8 * h];
+    for (int i = 0; i < 8; ++i)
+      for (int j = i + 1; j < 8; ++j) w.repeats[h] = w.repeats[h] || c[i] == c[j];
+    RateInto(w, h);
   }
 }
 
