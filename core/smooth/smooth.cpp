@@ -1106,6 +1106,72 @@ std::size_t FitRelax(Work& w, double sj_target, const std::vector<uint8_t>& regi
   return moved;
 }
 
+/** Worst scaled Jacobian of the hexes around pending node p with p at y and free node u at
+ *  x_u (the other nodes where they are; no per-corner cache: p is not where it says). */
+double MinSjWithTwo(const Work& w, uint32_t p, const Vec3& y, uint32_t u, const Vec3& xu) {
+  double q = kInf;
+  ForHexes(w, p, [&](uint32_t h) {
+    HexPoints pts = Gather(w, h, p, y);
+    for (int i = 0; i < 8; ++i)
+      if (w.m->hexes[8 * h + i] == u) pts[i] = xu;
+    q = std::min(q, RateHex(pts, 0, true, false).sj);
+  });
+  return q;
+}
+
+/** Staged fit, step 4 (ImproveOptions::fit_make_room): makes room for the pending nodes the
+ *  last sweep could not move (`stuck`). For each, the free nodes of its hexes ascend on the
+ *  worst scaled Jacobian of those hexes with the pending node halfway to its target (FD
+ *  gradient, halving line search); a move is taken only if it raises that worst value and,
+ *  with the pending node where it really is, keeps every hex around the free node to the
+ *  fit's rule (KeepsHexes: SJ > kFoldSj and >= min(its SJ, floor)). The relaxation (step 3)
+ *  optimises the mesh as it is, which does not open the way for a node that is not there
+ *  yet. Halfway, not the target: the next sweep's trials start there, and on u_block the
+ *  whole way brought 10 nodes onto the STL where halfway brought 21. Nodes moved are marked
+ *  in *moved_out; returns their number. */
+std::size_t MakeRoom(Work& w, double floor, const std::vector<uint8_t>& stuck,
+                     std::vector<uint8_t>* moved_out) {
+  std::optional<ContactScope> guard;  // as in FitRelax
+  if (w.free_on_boundary) guard.emplace(w);
+  std::size_t moved = 0;
+  for (uint32_t p = 0; p < w.kind.size(); ++p) {
+    if (!stuck[p] || !Pending(w, p) || Frozen(w, p)) continue;
+    const Vec3 tp{w.target[3 * p], w.target[3 * p + 1], w.target[3 * p + 2]};
+    const Vec3 y = Add(NodePos(w, p), Scale(Sub(tp, NodePos(w, p)), 0.5));
+    std::vector<uint32_t> free;
+    ForHexes(w, p, [&](uint32_t h) {
+      for (int i = 0; i < 8; ++i) {
+        const uint32_t u = w.m->hexes[8 * h + i];
+        if (u != p && w.kind[u] == static_cast<uint8_t>(NodeKind::kFree) && !Pending(w, u) && !Frozen(w, u))
+          free.push_back(u);
+      }
+    });
+    std::sort(free.begin(), free.end());
+    free.erase(std::unique(free.begin(), free.end()), free.end());
+    for (uint32_t u : free) {
+      const Vec3 x = NodePos(w, u);
+      const double l = NodeScale(w, u, Neighbours(w, u));
+      if (!(l > 0)) continue;
+      auto f = [&](const Vec3& xu) { return MinSjWithTwo(w, p, y, u, xu); };
+      const double q0 = f(x);
+      if (!std::isfinite(q0) || q0 >= floor) continue;
+      const Vec3 basis[3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      if (!FdDerivatives(f, x, basis, 3, 1e-4 * l, q0, &g, nullptr)) continue;
+      const double gn = g.norm();
+      if (!(gn > 0)) continue;
+      const Vec3 d = FromBasis(basis, 3, g * (0.2 * l / gn));
+      const bool ok = LineSearch(w, u, d, 6, [&](const Trial& t) {
+        return f(t.x) > q0 + 1e-9 && KeepsHexes(w, u, t.x, kFoldSj, floor, false);
+      });
+      if (!ok) continue;
+      ++moved;
+      (*moved_out)[u] = 1;
+    }
+  }
+  return moved;
+}
+
 /** Pairs of constrained nodes closer than tol (sorted by x, then a window scan). */
 std::vector<std::pair<uint32_t, uint32_t>> CoincidentPairs(const Work& w, double tol) {
   std::vector<uint32_t> ids;
@@ -1166,8 +1232,9 @@ std::size_t SeparateCoincident(Work& w, double tol, double floor) {
   return left;
 }
 
-/** The staged fit's loop: sweeps of FitSweep and FitRelax until every pending node is on
- * its target, neither moves a node, or three rounds bring no node onto its target. */
+/** The staged fit's loop: rounds of FitSweep, FitRelax and MakeRoom until every pending node
+ * is on its target, none of them moves a node, or three rounds bring no node onto its
+ * target. */
 void FitLoop(Work& w, const ImproveOptions& o) {
   std::size_t best = SIZE_MAX;
   int stalled = 0;
@@ -1179,6 +1246,7 @@ void FitLoop(Work& w, const ImproveOptions& o) {
     std::fill(next.begin(), next.end(), 0);
     const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, &next);
     for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || next[v];
+    const std::vector<uint8_t> fit_moved = next;
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;
     const std::size_t left = static_cast<std::size_t>(std::count(w.pending.begin(), w.pending.end(), 1));
@@ -1196,7 +1264,16 @@ void FitLoop(Work& w, const ImproveOptions& o) {
     std::fill(changed.begin(), changed.end(), 0);
     const std::size_t relaxed = FitRelax(w, o.sj_target, region, &changed);
     w.stats->optimisation_moves += relaxed;
-    if (fitted == 0 && relaxed == 0) return;
+    std::size_t made = 0;
+    if (o.fit_make_room) {
+      std::vector<uint8_t> stuck(n, 0);
+      for (uint32_t v = 0; v < n; ++v) stuck[v] = Pending(w, v) && !fit_moved[v];
+      std::fill(next.begin(), next.end(), 0);
+      made = MakeRoom(w, o.fit_floor, stuck, &next);
+      w.stats->fit_room_moves += made;
+      for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || next[v];
+    }
+    if (fitted == 0 && relaxed == 0 && made == 0) return;
   }
 }
 

@@ -78,6 +78,13 @@ struct ImproveOptions {
   /// A pending node that cannot move towards its target tries the closest point of its own
   /// patch or curve instead: off-STL nodes u_block 420 -> 337, dragknob 434 -> 360.
   bool fit_nearest = true;
+  /// Between fit sweeps, the free nodes around a pending node that could not move are moved
+  /// to make room for it halfway to its target, under the fit's rule (stats.fit_room_moves).
+  /// Judge, 3,000 samples: sharp length on mesh edges joint 0.939 -> 0.952, fandisk 0.974 ->
+  /// 0.986, u_block 0.852 -> 0.892; fandisk's Hausdorff 0.75 -> 0.49 % of the diagonal; the
+  /// share of condition in [1, 2] falls by 0.1 to 1.4 points (more of the boundary on the STL
+  /// leaves the elements less room).
+  bool fit_make_room = true;
   /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
   int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first
@@ -117,6 +124,7 @@ struct ImproveStats {
   double min_sj_before = 0, min_sj_after = 0;
   std::size_t fit_retracted = 0;     ///< outer nodes the staged fit pulled back off the STL
   std::size_t fit_moves = 0;         ///< accepted fit moves (towards the targets)
+  std::size_t fit_room_moves = 0;    ///< free-node moves making room for them (fit_make_room)
   std::size_t off_target_nodes = 0;  ///< of the pulled-back nodes, still off their target
   double max_off_target = 0;         ///< largest distance of one of them to its target
   double max_off_target_rel = 0;     ///< ... relative to the local edge length

@@ -864,6 +864,65 @@ TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
   for (const ImproveResult* r : {&fixed, &nearest}) ExpectValidFit(*r, fb);
 }
 
+/** A matched box whose core nodes under every third outer node of the top face are lifted
+ *  `lift` edges above the surface: their buffer hexes are folded, and the pulled-back outer
+ *  nodes can only come home once their core node is back under the surface. */
+FoldedBox MakeLiftedBox(double lift) {
+  FoldedBox fb;
+  Surface s = testing::Box({0.03, 0.05, 0.02}, {0.97, 0.91, 0.95});
+  testing::FinishSurface(&s);
+  fb.md = MakeModel(std::move(s));
+  const double h = 0.25 / 3;
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(fb.md.surface), 0.25), 1);
+  mesh::CoreResult cr = mesh::ExtractCore(g, fb.md.surface, *fb.md.bvh);
+  EXPECT_EQ(cr.status, Status::kOk) << cr.message;
+  match::MatchResult mr = match::MatchBoundary(cr.mesh, fb.md.surface, fb.md.features, *fb.md.bvh);
+  EXPECT_EQ(mr.status, Status::kOk) << mr.message;
+  fb.mesh = std::move(mr.mesh);
+  fb.constraints = std::move(mr.constraints);
+  double top = -INFINITY;
+  for (std::size_t v = 0; v < fb.mesh.NodeCount(); ++v)
+    if (fb.constraints.kind[v] == uint8_t(NodeKind::kFree)) top = std::fmax(top, fb.mesh.positions[3 * v + 2]);
+  std::size_t k = 0;
+  for (std::size_t v = 0; v < fb.mesh.NodeCount(); ++v) {
+    if (fb.constraints.kind[v] != uint8_t(NodeKind::kFree) || fb.mesh.positions[3 * v + 2] < top - 1e-9 ||
+        k++ % 3 != 0)
+      continue;
+    fb.mesh.positions[3 * v + 2] = 0.95 + lift * h;
+    ++fb.moved;
+  }
+  return fb;
+}
+
+TEST(Smooth, MakingRoomMovesFreeNodesAndKeepsTheFitValid) {
+  // With fit_make_room, the free nodes around a pulled-back node that cannot move are moved
+  // (under the fit's rule) so that the node halfway to its target would not fold their
+  // hexes: another mesh, still valid, its off-surface count exact. It is a heuristic, not a
+  // monotone step: on the public CAD models it left fewer nodes off the STL (joint 399 ->
+  // 263, u_block 323 -> 302), but on this lifted box it leaves 2 off where the plain fit
+  // brings every node home (printed below; the matched targets only, as in the test above).
+  const FoldedBox fb = MakeLiftedBox(0.3);
+  ASSERT_GT(fb.moved, 3u);
+  auto run = [&](bool room) {
+    return FitOnly(fb, [&](ImproveOptions& o) {
+      o.fit_make_room = room;
+      o.fit_nearest = false;
+    });
+  };
+  const ImproveResult plain = run(false), room = run(true);
+  ASSERT_EQ(plain.status, Status::kOk) << plain.message;
+  ASSERT_EQ(room.status, Status::kOk) << room.message;
+  std::printf("lifted box: %zu nodes pulled back; off the surface %zu without making room, %zu with it "
+              "(%zu free-node moves)\n",
+              room.stats.fit_retracted, plain.stats.off_target_nodes, room.stats.off_target_nodes,
+              room.stats.fit_room_moves);
+  EXPECT_GT(room.stats.fit_retracted, 0u);
+  EXPECT_EQ(plain.stats.fit_room_moves, 0u);
+  EXPECT_GT(room.stats.fit_room_moves, 0u);
+  EXPECT_NE(room.mesh.positions, plain.mesh.positions);
+  for (const ImproveResult* r : {&plain, &room}) ExpectValidFit(*r, fb);
+}
+
 TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
   // The rerun after a topological repair starts from this stage's own result. Snapping the
   // nodes the fit left off the surface back onto it can refold what the fit kept valid (on
