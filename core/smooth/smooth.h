@@ -80,11 +80,13 @@ struct ImproveOptions {
   bool fit_nearest = true;
   /// Between fit sweeps, the free nodes around a pending node that could not move are moved
   /// to make room for it halfway to its target, under the fit's rule (stats.fit_room_moves).
-  /// Judge, 3,000 samples: sharp length on mesh edges joint 0.939 -> 0.952, fandisk 0.974 ->
-  /// 0.986, u_block 0.852 -> 0.892; fandisk's Hausdorff 0.75 -> 0.49 % of the diagonal; the
-  /// share of condition in [1, 2] falls by 0.1 to 1.4 points (more of the boundary on the STL
-  /// leaves the elements less room).
-  bool fit_make_room = true;
+  /// Off by default: on the 19 public models (scorecard, 20,000 samples) it raised the sharp
+  /// length on mesh edges (pinion 0.945 -> 0.98, scad_logo 0.946 -> 0.98, joint 0.94 ->
+  /// 0.95, dragknob 0.77 -> 0.82) and lowered the distance on most (scad_logo 1.04 -> 0.33 %
+  /// of the diagonal), but the share of condition in [1, 2] fell on all of them (up to 2.4
+  /// points, pinion), homer's mean SJ went under 0.85, and spool's boundary came to lie on
+  /// itself (judge: hanging nodes). A trade the targets do not settle; see the notes.
+  bool fit_make_room = false;
   /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
   int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first

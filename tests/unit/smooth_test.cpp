@@ -898,9 +898,9 @@ TEST(Smooth, MakingRoomMovesFreeNodesAndKeepsTheFitValid) {
   // With fit_make_room, the free nodes around a pulled-back node that cannot move are moved
   // (under the fit's rule) so that the node halfway to its target would not fold their
   // hexes: another mesh, still valid, its off-surface count exact. It is a heuristic, not a
-  // monotone step: on the public CAD models it left fewer nodes off the STL (joint 399 ->
-  // 263, u_block 323 -> 302), but on this lifted box it leaves 2 off where the plain fit
-  // brings every node home (printed below; the matched targets only, as in the test above).
+  // monotone step, and off by default: on u_block it left fewer nodes off the STL (323 ->
+  // 302), but on this lifted box it leaves 2 off where the plain fit brings every node home
+  // (printed below; the matched targets only, as in the test above).
   const FoldedBox fb = MakeLiftedBox(0.3);
   ASSERT_GT(fb.moved, 3u);
   auto run = [&](bool room) {
