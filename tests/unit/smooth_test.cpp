@@ -731,12 +731,12 @@ struct FoldedBox {
   std::size_t moved = 0;
 };
 
-FoldedBox MakeFoldedBox() {
+/** The box [0.03, 0.97] x [0.05, 0.91] x [0.02, 0.95] matched as it comes (cells of 1/12). */
+FoldedBox MatchedBox() {
   FoldedBox fb;
   Surface s = testing::Box({0.03, 0.05, 0.02}, {0.97, 0.91, 0.95});
   testing::FinishSurface(&s);
   fb.md = MakeModel(std::move(s));
-  const double h = 0.25 / 3;
   grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(fb.md.surface), 0.25), 1);
   mesh::CoreResult cr = mesh::ExtractCore(g, fb.md.surface, *fb.md.bvh);
   EXPECT_EQ(cr.status, Status::kOk) << cr.message;
@@ -744,6 +744,12 @@ FoldedBox MakeFoldedBox() {
   EXPECT_EQ(mr.status, Status::kOk) << mr.message;
   fb.mesh = std::move(mr.mesh);
   fb.constraints = std::move(mr.constraints);
+  return fb;
+}
+
+FoldedBox MakeFoldedBox() {
+  FoldedBox fb = MatchedBox();
+  const double h = 0.25 / 3;
   std::size_t k = 0;
   for (std::size_t v = 0; v < fb.mesh.NodeCount(); ++v) {
     if (fb.constraints.kind[v] != uint8_t(NodeKind::kSurface)) continue;
@@ -868,18 +874,8 @@ TEST(Smooth, FitToTheNearestPointBringsMoreNodesOntoTheSurface) {
  *  `lift` edges above the surface: their buffer hexes are folded, and the pulled-back outer
  *  nodes can only come home once their core node is back under the surface. */
 FoldedBox MakeLiftedBox(double lift) {
-  FoldedBox fb;
-  Surface s = testing::Box({0.03, 0.05, 0.02}, {0.97, 0.91, 0.95});
-  testing::FinishSurface(&s);
-  fb.md = MakeModel(std::move(s));
+  FoldedBox fb = MatchedBox();
   const double h = 0.25 / 3;
-  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(testing::BoundsOf(fb.md.surface), 0.25), 1);
-  mesh::CoreResult cr = mesh::ExtractCore(g, fb.md.surface, *fb.md.bvh);
-  EXPECT_EQ(cr.status, Status::kOk) << cr.message;
-  match::MatchResult mr = match::MatchBoundary(cr.mesh, fb.md.surface, fb.md.features, *fb.md.bvh);
-  EXPECT_EQ(mr.status, Status::kOk) << mr.message;
-  fb.mesh = std::move(mr.mesh);
-  fb.constraints = std::move(mr.constraints);
   double top = -INFINITY;
   for (std::size_t v = 0; v < fb.mesh.NodeCount(); ++v)
     if (fb.constraints.kind[v] == uint8_t(NodeKind::kFree)) top = std::fmax(top, fb.mesh.positions[3 * v + 2]);
