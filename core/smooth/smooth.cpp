@@ -11,7 +11,6 @@
 #include <exception>
 #include <limits>
 #include <new>
-#include <optional>
 
 #include "core/geometry/bvh_internal.h"
 #include "core/geometry/vec3.h"
@@ -66,7 +65,7 @@ struct Work {
   /// and its kappa^2 / 9 (RateHex's out_s / out_k2). A node's move leaves the four corners
   /// of a hex that are neither it nor its neighbours as they are: RateMoved reads those.
   std::vector<double> corner_s, corner_k2;
-  std::vector<uint8_t> repeats;        ///< #H, 1 for a hex that lists a node twice (no cache)
+  std::vector<uint8_t> repeats;        ///< #H, 1 for a hex that lists a node twice (BuildIncidence; no cache)
   std::vector<uint8_t> moved;          ///< #N, node moved at least once
   /// Staged fit: 1 for a constrained node not yet on its target (it was pulled back off the
   /// STL so that no element is inverted); target and target_cpos hold where it goes.
@@ -80,9 +79,9 @@ struct Work {
   std::vector<uint32_t> bq_off, bq_at;  ///< CSR: the boundary quads at each node
   std::vector<uint8_t> on_boundary;
   bool free_on_boundary = false;  ///< some kFree node is on a boundary quad (pillow borders)
-  /// #N or empty: 1 for a node no step may move (outside the region a rerun after a
-  /// topological repair works on; see RerunAfterRepair).
-  std::vector<uint8_t> frozen;
+  /// ImproveOptions::movable (#N), or null: the nodes marked 0 never move (outside the
+  /// region a rerun after a topological repair works on; see RerunAfterRepair).
+  const std::vector<uint8_t>* movable = nullptr;
   const QuadGrid* contact = nullptr;  ///< the guard's quad grid of the running phase (or none)
   bool contact_guard = true;           ///< ImproveOptions::contact_guard
   Projector* proj = nullptr;
@@ -93,9 +92,10 @@ Vec3 NodePos(const Work& w, uint32_t v) {
   return {w.pos[3 * v], w.pos[3 * v + 1], w.pos[3 * v + 2]};
 }
 
-bool Frozen(const Work& w, uint32_t v) { return !w.frozen.empty() && w.frozen[v]; }
+bool Frozen(const Work& w, uint32_t v) { return w.movable && !(*w.movable)[v]; }
 
-/** Node -> incident hex lists (a hex that repeats a node is listed once). */
+/** Node -> incident hex lists (a hex that repeats a node is listed once, and marked in
+ *  w.repeats). */
 void BuildIncidence(Work& w) {
   const HexMesh& m = *w.m;
   const std::size_t n = m.NodeCount();
@@ -105,10 +105,14 @@ void BuildIncidence(Work& w) {
   for (std::size_t v = 0; v < n; ++v) w.hex_off[v + 1] += w.hex_off[v];
   std::vector<uint32_t> fill(w.hex_off.begin(), w.hex_off.end() - 1);
   w.inc.assign(w.hex_off[n], 0);
+  w.repeats.assign(m.HexCount(), 0);
   for (uint32_t h = 0; h < m.HexCount(); ++h)
     for (int i = 0; i < 8; ++i) {
       const uint32_t v = m.hexes[8 * h + i];
-      if (fill[v] > w.hex_off[v] && w.inc[fill[v] - 1] == h) continue;
+      if (fill[v] > w.hex_off[v] && w.inc[fill[v] - 1] == h) {
+        w.repeats[h] = 1;
+        continue;
+      }
       w.inc[fill[v]++] = h;
     }
   // Repeated nodes leave unused slots at the end of a list: mark them.
@@ -604,8 +608,11 @@ bool Touches(const Work& w, const QuadGrid& g, uint32_t v, const Vec3& y, double
  *  LineSearch until the scope ends (the previous one, if any, comes back). */
 class ContactScope {
  public:
-  explicit ContactScope(Work& w) : w_(w), before_(w.contact) {
-    if (!w.contact_guard) return;
+  /// `free_only`: the phase moves free nodes only, which the guard checks only where they
+  /// are on the boundary (pillow borders): no grid otherwise (it was 15 % of joint's run,
+  /// built twice per fit round).
+  explicit ContactScope(Work& w, bool free_only = false) : w_(w), before_(w.contact) {
+    if (!w.contact_guard || (free_only && !w.free_on_boundary)) return;
     grid_ = BuildQuadGrid(w);
     w.contact = &grid_;
   }
@@ -900,6 +907,18 @@ void MarkRing(const Work& w, uint32_t v, std::vector<uint8_t>* mark) {
   });
 }
 
+/** The nodes within `rings` hex rings of the nodes `seed` marks (#N; 0 rings: the seeds). */
+std::vector<uint8_t> WithinRings(const Work& w, const std::vector<uint8_t>& seed, int rings) {
+  std::vector<uint8_t> in = seed, out;
+  for (int r = 0; r < rings; ++r) {
+    out = in;
+    for (uint32_t v = 0; v < in.size(); ++v)
+      if (in[v]) MarkRing(w, v, &out);
+    in.swap(out);
+  }
+  return in;
+}
+
 /** Boundary nodes touching a boundary quad they are not on (Touches at kContactTol). */
 std::vector<uint32_t> ContactNodes(const Work& w) {
   std::vector<uint32_t> out;
@@ -1088,15 +1107,8 @@ std::size_t FitSweep(Work& w, double floor, bool nearest, std::vector<uint8_t>* 
 std::size_t FitRelax(Work& w, double sj_target, const std::vector<uint8_t>& region,
                      std::vector<uint8_t>* moved_out) {
   const std::size_t n = w.kind.size();
-  // It moves free nodes only, which the contact guard lets through unless they are on the
-  // boundary: the guard's grid (15 % of joint's run, built twice per fit round) only then.
-  std::optional<ContactScope> guard;
-  if (w.free_on_boundary) guard.emplace(w);
-  std::vector<uint8_t> ring(n, 0), ring2(n, 0);
-  for (uint32_t v = 0; v < n; ++v)
-    if (Pending(w, v)) MarkRing(w, v, &ring);
-  for (uint32_t v = 0; v < n; ++v)
-    if (ring[v]) MarkRing(w, v, &ring2);
+  const ContactScope guard(w, /*free_only=*/true);
+  const std::vector<uint8_t> ring2 = WithinRings(w, w.pending, 2);
   std::size_t moved = 0;
   for (uint32_t v = 0; v < n; ++v)
     if (ring2[v] && region[v] && w.kind[v] == static_cast<uint8_t>(NodeKind::kFree) &&
@@ -1132,8 +1144,7 @@ double MinSjWithTwo(const Work& w, uint32_t p, const Vec3& y, uint32_t u, const 
  *  in *moved_out; returns their number. */
 std::size_t MakeRoom(Work& w, double floor, const std::vector<uint8_t>& stuck,
                      std::vector<uint8_t>* moved_out) {
-  std::optional<ContactScope> guard;  // as in FitRelax
-  if (w.free_on_boundary) guard.emplace(w);
+  const ContactScope guard(w, /*free_only=*/true);
   std::size_t moved = 0;
   for (uint32_t p = 0; p < w.kind.size(); ++p) {
     if (!stuck[p] || !Pending(w, p) || Frozen(w, p)) continue;
@@ -1242,12 +1253,11 @@ void FitLoop(Work& w, const ImproveOptions& o) {
   const std::size_t n = w.kind.size();
   // Nodes moved since the last relaxation (all, at the start): only the free nodes within
   // two rings of one are relaxed again.
-  std::vector<uint8_t> changed(n, 1), region(n), next(n);
+  std::vector<uint8_t> changed(n, 1), fit_moved(n), stuck(n);
   for (int round = 0; round < o.fit_rounds; ++round) {
-    std::fill(next.begin(), next.end(), 0);
-    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, &next);
-    for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || next[v];
-    const std::vector<uint8_t> fit_moved = next;
+    std::fill(fit_moved.begin(), fit_moved.end(), 0);
+    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, &fit_moved);
+    for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || fit_moved[v];
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;
     const std::size_t left = static_cast<std::size_t>(std::count(w.pending.begin(), w.pending.end(), 1));
@@ -1256,23 +1266,15 @@ void FitLoop(Work& w, const ImproveOptions& o) {
     stalled = left < best ? 0 : stalled + 1;
     best = std::min(best, left);
     if (stalled >= 3) return;
-    std::fill(region.begin(), region.end(), 0);
-    std::fill(next.begin(), next.end(), 0);
-    for (uint32_t v = 0; v < n; ++v)
-      if (changed[v]) MarkRing(w, v, &next);
-    for (uint32_t v = 0; v < n; ++v)
-      if (next[v]) MarkRing(w, v, &region);
+    const std::vector<uint8_t> region = WithinRings(w, changed, 2);
     std::fill(changed.begin(), changed.end(), 0);
     const std::size_t relaxed = FitRelax(w, o.sj_target, region, &changed);
     w.stats->optimisation_moves += relaxed;
     std::size_t made = 0;
     if (o.fit_make_room) {
-      std::vector<uint8_t> stuck(n, 0);
       for (uint32_t v = 0; v < n; ++v) stuck[v] = Pending(w, v) && !fit_moved[v];
-      std::fill(next.begin(), next.end(), 0);
-      made = MakeRoom(w, o.fit_floor, stuck, &next);
+      made = MakeRoom(w, o.fit_floor, stuck, &changed);
       w.stats->fit_room_moves += made;
-      for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || next[v];
     }
     if (fitted == 0 && relaxed == 0 && made == 0) return;
   }
@@ -1361,13 +1363,7 @@ void RateAll(Work& w) {
   w.cond.resize(nh);
   w.corner_s.resize(8 * nh);
   w.corner_k2.resize(8 * nh);
-  w.repeats.assign(nh, 0);
-  for (uint32_t h = 0; h < nh; ++h) {
-    const uint32_t* c = &w.m->hexes[8 * h];
-    for (int i = 0; i < 8; ++i)
-      for (int j = i + 1; j < 8; ++j) w.repeats[h] = w.repeats[h] || c[i] == c[j];
-    RateInto(w, h);
-  }
+  for (uint32_t h = 0; h < nh; ++h) RateInto(w, h);
 }
 
 /** Untangling sweeps over the nodes of inverted hexes and their neighbours. The first sweep
@@ -1589,10 +1585,7 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     w.proj = &proj;
     w.stats = &r.stats;
     w.contact_guard = o.contact_guard;
-    if (!o.movable.empty()) {
-      w.frozen.resize(m.NodeCount());
-      for (std::size_t v = 0; v < m.NodeCount(); ++v) w.frozen[v] = !o.movable[v];
-    }
+    if (!o.movable.empty()) w.movable = &o.movable;
     {
       Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
       for (std::size_t v = 0; v < m.NodeCount(); ++v)

@@ -83,7 +83,7 @@ struct ImproveOptions {
   /// Off by default: on the 19 public models (scorecard, 20,000 samples) it raised the sharp
   /// length on mesh edges (pinion 0.945 -> 0.98, scad_logo 0.946 -> 0.98, joint 0.94 ->
   /// 0.95, dragknob 0.77 -> 0.82) and lowered the distance on most (scad_logo 1.04 -> 0.33 %
-  /// of the diagonal), but the share of condition in [1, 2] fell on all of them (up to 2.4
+  /// of the diagonal), but the share of condition in [1, 2] fell on 16 of them (up to 2.4
   /// points, pinion), homer's mean SJ went under 0.85, and spool's boundary came to lie on
   /// itself (judge: hanging nodes). A trade the targets do not settle; see the notes.
   bool fit_make_room = false;
