@@ -114,6 +114,7 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("fit_retracted").Int(f.fit_retracted);
   w.Key("fit_moves").Int(f.fit_moves);
   w.Key("fit_room_moves").Int(f.fit_room_moves);
+  w.Key("fit_slides").Int(f.fit_slides);
   w.Key("off_target_nodes").Int(f.off_target_nodes);
   w.Key("max_off_target").Number(f.max_off_target);
   w.Key("max_off_target_rel").Number(f.max_off_target_rel);

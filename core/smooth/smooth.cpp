@@ -1046,13 +1046,70 @@ bool NearestOnConstraint(Work& w, uint32_t v, const Vec3& x, Vec3* p, CurvePos* 
   return false;
 }
 
+/** Staged fit, step 2b (ImproveOptions::fit_slide): a pending node that can reach neither
+ * its target nor the closest point p of its own patch or curve tries points of that patch
+ * or curve around p: along the curve by +-1/4 and +-1/2 of its local edge length, or on
+ * the patch at those distances in 8 directions of p's tangent plane (projected back onto
+ * the patch). Of the trials that meet the fit's rule (KeepsHexes with `floor`, clear of
+ * the other boundary quads), the one with the highest worst SJ around the node is taken:
+ * the node is then on the STL, at another place of its own patch or curve than the one
+ * matching chose. Returns whether one was taken. */
+bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& x, const Vec3& p, const CurvePos& cp,
+               double floor) {
+  const double l = NodeScale(w, v, Neighbours(w, v));
+  if (!(l > 0)) return false;
+  const uint8_t kind = w.kind[v];
+  std::vector<std::pair<Vec3, CurvePos>> trials;
+  if (kind == static_cast<uint8_t>(NodeKind::kCurve)) {
+    for (double s : {0.25, -0.25, 0.5, -0.5}) {
+      const CurvePos c = w.proj->Walk(w.id[v], cp, s * l);
+      trials.push_back({w.proj->Point(w.id[v], c), c});
+    }
+  } else {
+    Vec3 q, n;
+    const bool any = kind == kAnySurface;
+    if (!(any ? w.proj->OnSurface(p, &q, &n) : w.proj->OnPatch(w.id[v], p, &q, &n))) return false;
+    // A tangent frame at p.
+    const Vec3 a = std::fabs(n[0]) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    Vec3 t1 = Sub(a, Scale(n, Dot(a, n)));
+    t1 = Scale(t1, 1.0 / Length(t1));
+    const Vec3 t2 = Cross(n, t1);
+    // Eight directions without cos / sin (only + - * / sqrt in decisions: the same bits in
+    // WebAssembly).
+    const double c = std::sqrt(0.5);
+    const double dir[8][2] = {{1, 0}, {c, c}, {0, 1}, {-c, c}, {-1, 0}, {-c, -c}, {0, -1}, {c, -c}};
+    for (double r : {0.25, 0.5})
+      for (const auto& d : dir) {
+        const Vec3 y = Add(p, Add(Scale(t1, r * l * d[0]), Scale(t2, r * l * d[1])));
+        Vec3 z, m;
+        if (any ? w.proj->OnSurface(y, &z, &m) : w.proj->OnPatch(w.id[v], y, &z, &m))
+          if (Length(Sub(z, p)) < 2 * r * l) trials.push_back({z, CurvePos{}});
+      }
+  }
+  double best = -kInf;
+  int pick = -1;
+  for (std::size_t i = 0; i < trials.size(); ++i) {
+    const Vec3& y = trials[i].first;
+    if (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, grid, v, y, kContactTol)) continue;
+    const double q = LocalMinSj(w, v, y);
+    if (q > best) best = q, pick = static_cast<int>(i);
+  }
+  if (pick < 0) return false;
+  (void)x;
+  for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = trials[pick].first[a];
+  w.pending[v] = 0;
+  if (kind == static_cast<uint8_t>(NodeKind::kCurve)) w.cpos[v] = trials[pick].second;
+  ++w.stats->fit_slides;
+  return true;
+}
+
 /** Staged fit, step 2: each pending node tries its target, then 1/2, 1/4, ... 1/64 of the
  * way there; the first trial that leaves every hex around it with SJ > kFoldSj and
  * SJ >= min(its current SJ, floor), and the node clear of every boundary quad it is not
  * on (Touches), is taken. With `nearest`, a node none of those trials can move tries the
  * closest point of its own patch or curve the same way (a node reaching it is on the STL).
  * Returns the number of nodes moved. */
-std::size_t FitSweep(Work& w, double floor, bool nearest, std::vector<uint8_t>* moved_out) {
+std::size_t FitSweep(Work& w, double floor, bool nearest, bool slide, std::vector<uint8_t>* moved_out) {
   std::size_t moved = 0;
   const ContactScope guard(w);
   const QuadGrid& grid = guard.grid();
@@ -1085,9 +1142,9 @@ std::size_t FitSweep(Work& w, double floor, bool nearest, std::vector<uint8_t>* 
     // the one matching chose) may be within it.
     CurvePos cp{};
     Vec3 p;
-    if (!taken && !last && nearest && NearestOnConstraint(w, v, x, &p, &cp) &&
-        Length(Sub(p, x)) < Length(Sub(t, x)))
-      taken = walk(v, x, p, cp, false);
+    const bool found = !taken && nearest && NearestOnConstraint(w, v, x, &p, &cp);
+    if (found && !last && Length(Sub(p, x)) < Length(Sub(t, x))) taken = walk(v, x, p, cp, false);
+    if (!taken && found && slide) taken = SlideOnto(w, grid, v, x, p, cp, floor);
     if (!taken) continue;
     if (!w.moved[v]) ++w.stats->nodes_moved;
     w.moved[v] = 1;
@@ -1137,7 +1194,8 @@ double MinSjWithTwo(const Work& w, uint32_t p, const Vec3& y, uint32_t u, const 
  *  worst scaled Jacobian of those hexes with the pending node halfway to its target (FD
  *  gradient, halving line search); a move is taken only if it raises that worst value and,
  *  with the pending node where it really is, keeps every hex around the free node to the
- *  fit's rule (KeepsHexes: SJ > kFoldSj and >= min(its SJ, floor)). The relaxation (step 3)
+ *  fit's rule (KeepsHexes: SJ > kFoldSj and >= min(its SJ, floor)) and leaves no more of
+ *  them above condition 2 (OverCondition, the smoothing's rule). The relaxation (step 3)
  *  optimises the mesh as it is, which does not open the way for a node that is not there
  *  yet. Halfway, not the target: the next sweep's trials start there, and on u_block the
  *  whole way brought 10 nodes onto the STL where halfway brought 21. Nodes moved are marked
@@ -1173,8 +1231,10 @@ std::size_t MakeRoom(Work& w, double floor, const std::vector<uint8_t>& stuck,
       const double gn = g.norm();
       if (!(gn > 0)) continue;
       const Vec3 d = FromBasis(basis, 3, g * (0.2 * l / gn));
+      const int over0 = OverCondition(w, u, x);
       const bool ok = LineSearch(w, u, d, 6, [&](const Trial& t) {
-        return f(t.x) > q0 + 1e-9 && KeepsHexes(w, u, t.x, kFoldSj, floor, false);
+        return f(t.x) > q0 + 1e-9 && KeepsHexes(w, u, t.x, kFoldSj, floor, false) &&
+               OverCondition(w, u, t.x) <= over0;
       });
       if (!ok) continue;
       ++moved;
@@ -1256,7 +1316,7 @@ void FitLoop(Work& w, const ImproveOptions& o) {
   std::vector<uint8_t> changed(n, 1), fit_moved(n), stuck(n);
   for (int round = 0; round < o.fit_rounds; ++round) {
     std::fill(fit_moved.begin(), fit_moved.end(), 0);
-    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, &fit_moved);
+    const std::size_t fitted = FitSweep(w, o.fit_floor, o.fit_nearest, o.fit_slide, &fit_moved);
     for (std::size_t v = 0; v < n; ++v) changed[v] = changed[v] || fit_moved[v];
     w.stats->fit_moves += fitted;
     ++w.stats->sweeps;

@@ -79,14 +79,16 @@ struct ImproveOptions {
   /// patch or curve instead: off-STL nodes u_block 420 -> 337, dragknob 434 -> 360.
   bool fit_nearest = true;
   /// Between fit sweeps, the free nodes around a pending node that could not move are moved
-  /// to make room for it halfway to its target, under the fit's rule (stats.fit_room_moves).
-  /// Off by default: on the 19 public models (scorecard, 20,000 samples) it raised the sharp
-  /// length on mesh edges (pinion 0.945 -> 0.98, scad_logo 0.946 -> 0.98, joint 0.94 ->
-  /// 0.95, dragknob 0.77 -> 0.82) and lowered the distance on most (scad_logo 1.04 -> 0.33 %
-  /// of the diagonal), but the share of condition in [1, 2] fell on 16 of them (up to 2.4
-  /// points, pinion), homer's mean SJ went under 0.85, and spool's boundary came to lie on
-  /// itself (judge: hanging nodes). A trade the targets do not settle; see the notes.
-  bool fit_make_room = false;
+  /// to make room for it halfway to its target, under the fit's rule and leaving no more
+  /// hexes around them above condition 2 (stats.fit_room_moves). Without that condition
+  /// rule the share of condition in [1, 2] fell on 16 of the 19 public models (up to 2.4
+  /// points) and spool's boundary came to lie on itself (judge: hanging nodes); with it, and
+  /// with fit_slide, the figures of every public model are in README "Quality stage".
+  bool fit_make_room = true;
+  /// A pending node that can reach neither its target nor the closest point of its own
+  /// patch or curve tries nearby points of that patch or curve (SlideOnto in smooth.cpp;
+  /// stats.fit_slides).
+  bool fit_slide = true;
   /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
   int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first
@@ -127,6 +129,7 @@ struct ImproveStats {
   std::size_t fit_retracted = 0;     ///< outer nodes the staged fit pulled back off the STL
   std::size_t fit_moves = 0;         ///< accepted fit moves (towards the targets)
   std::size_t fit_room_moves = 0;    ///< free-node moves making room for them (fit_make_room)
+  std::size_t fit_slides = 0;        ///< pending nodes put onto another point of their patch or curve (fit_slide)
   std::size_t off_target_nodes = 0;  ///< of the pulled-back nodes, still off their target
   double max_off_target = 0;         ///< largest distance of one of them to its target
   double max_off_target_rel = 0;     ///< ... relative to the local edge length

@@ -894,9 +894,9 @@ TEST(Smooth, MakingRoomMovesFreeNodesAndKeepsTheFitValid) {
   // With fit_make_room, the free nodes around a pulled-back node that cannot move are moved
   // (under the fit's rule) so that the node halfway to its target would not fold their
   // hexes: another mesh, still valid, its off-surface count exact. It is a heuristic, not a
-  // monotone step, and off by default: on u_block it left fewer nodes off the STL (323 ->
-  // 302), but on this lifted box it leaves 2 off where the plain fit brings every node home
-  // (printed below; the matched targets only, as in the test above).
+  // monotone step (on by default for what it gives on the public models, see the README):
+  // on this lifted box it leaves 2 off where the plain fit brings every node home (printed
+  // below; the matched targets only, as in the test above).
   const FoldedBox fb = MakeLiftedBox(0.3);
   ASSERT_GT(fb.moved, 3u);
   auto run = [&](bool room) {
@@ -917,6 +917,33 @@ TEST(Smooth, MakingRoomMovesFreeNodesAndKeepsTheFitValid) {
   EXPECT_GT(room.stats.fit_room_moves, 0u);
   EXPECT_NE(room.mesh.positions, plain.mesh.positions);
   for (const ImproveResult* r : {&plain, &room}) ExpectValidFit(*r, fb);
+}
+
+TEST(Smooth, SlidingOnThePatchBringsNodesOntoTheSurfaceAndKeepsTheFitValid) {
+  // A pulled-back node that can reach neither its matched target nor the closest point of
+  // its patch tries other points of the patch around that closest point (fit_slide): a
+  // node that takes one is on the surface, the count of those left off stays exact, and
+  // nothing inverts. Without the slide no node is counted as slid.
+  // The box lifted by half an edge: with the defaults (fit_nearest on, no make-room) one
+  // of its pulled-back nodes reaches neither point (3 left off without the slide, 2 with
+  // it when this was written).
+  const FoldedBox fb = MakeLiftedBox(0.5);
+  ASSERT_GT(fb.moved, 3u);
+  auto run = [&](bool slide) {
+    return FitOnly(fb, [&](ImproveOptions& o) {
+      o.fit_slide = slide;
+      o.fit_make_room = false;
+    });
+  };
+  const ImproveResult plain = run(false), slid = run(true);
+  ASSERT_EQ(plain.status, Status::kOk) << plain.message;
+  ASSERT_EQ(slid.status, Status::kOk) << slid.message;
+  std::printf("lifted box: off the surface %zu without sliding, %zu with it (%zu slides)\n",
+              plain.stats.off_target_nodes, slid.stats.off_target_nodes, slid.stats.fit_slides);
+  EXPECT_EQ(plain.stats.fit_slides, 0u);
+  EXPECT_GT(slid.stats.fit_slides, 0u);
+  EXPECT_LT(slid.stats.off_target_nodes, plain.stats.off_target_nodes);
+  for (const ImproveResult* r : {&plain, &slid}) ExpectValidFit(*r, fb);
 }
 
 TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
