@@ -952,7 +952,8 @@ bool BufferLayout(const Work& w, uint32_t h) {
  * largest smallest cosine). Repeated while such an element still has an outer node on the
  * STL. The `forced` nodes (boundary contacts, ContactNodes) are pulled back too. Returns the
  * number of nodes pulled back; their targets are kept in w.target / w.target_cpos. */
-std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& forced = {}) {
+std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& forced = {},
+                          double below = kFoldSj) {
   const HexMesh& m = *w.m;
   const std::size_t n = w.kind.size();
   if (m.origin.size() != m.HexCount()) return 0;
@@ -977,7 +978,7 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
       for (uint32_t u : forced)
         if (inner[u] != UINT32_MAX && !w.pending[u]) todo.push_back(u);
     for (uint32_t h = 0; h < m.HexCount(); ++h) {
-      if (w.sj[h] > kFoldSj) continue;
+      if (w.sj[h] > below) continue;
       for (int i = 0; i < 8; ++i) {
         const uint32_t u = m.hexes[8 * h + i];
         if (inner[u] != UINT32_MAX && !w.pending[u]) todo.push_back(u);
@@ -1585,8 +1586,11 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   }
   if (!Untangle(w, o, progress)) return false;
   // What untangling on the constraints could not undo: pulled off the STL, then back.
-  if (o.staged_fit && std::any_of(w.sj.begin(), w.sj.end(), [](double q) { return q <= kFoldSj; })) {
-    w.stats->fit_retracted += RetractFolded(w, o.fit_depth);
+  // (Not on a resumed result, the rerun after a topological repair: there pulling back the
+  // poor hexes around the split ones left u_block's rerun with 4 inverted elements.)
+  const double below = o.resume ? kFoldSj : std::max(kFoldSj, o.retract_below);
+  if (o.staged_fit && std::any_of(w.sj.begin(), w.sj.end(), [&](double q) { return q <= below; })) {
+    w.stats->fit_retracted += RetractFolded(w, o.fit_depth, {}, below);
     FitLoop(w, o);
   }
   ImproveStats& st = *w.stats;

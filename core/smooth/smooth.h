@@ -89,6 +89,12 @@ struct ImproveOptions {
   /// patch or curve tries nearby points of that patch or curve (SlideOnto in smooth.cpp;
   /// stats.fit_slides).
   bool fit_slide = true;
+  /// After untangling, the outer nodes of buffer hexes at or below this scaled Jacobian
+  /// (never less than 0.001, the inverted-or-degenerate mark) are pulled back and refitted
+  /// under fit_floor too, not only those of inverted or degenerate ones: a hex the
+  /// untangling left at 0.005 at a feature corner no longer stays there (figures in README
+  /// "Quality stage"). Not with `resume`.
+  double retract_below = 0.05;
   /// Optimisation sweeps after the fit that follows smoothing, when it moved a node.
   int refit_sweeps = 5;
   /// The fit before untangling instead of after it. ImproveQuality runs untangling first

@@ -946,6 +946,34 @@ TEST(Smooth, SlidingOnThePatchBringsNodesOntoTheSurfaceAndKeepsTheFitValid) {
   for (const ImproveResult* r : {&plain, &slid}) ExpectValidFit(*r, fb);
 }
 
+TEST(Smooth, RetractingBelowTheFloorLiftsThePoorElementsToIt) {
+  // After untangling, the outer nodes of buffer hexes below retract_below (the fit's floor)
+  // are pulled back and refitted like those of inverted ones, so no element is left under
+  // the floor by the fit. The lifted box with no smoothing sweeps (the fit's work alone):
+  // untangling leaves a hex at SJ 0.0046 (when this was written); with the retraction the
+  // worst is above the floor, the mesh valid, its off-surface count exact.
+  const FoldedBox fb = MakeLiftedBox(0.3);
+  auto run = [&](double below) {
+    ImproveOptions o;
+    o.repair_topology = false;
+    o.iterations = 0;
+    o.laplacian_sweeps = 0;
+    o.retract_below = below;
+    return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, o, nullptr);
+  };
+  const ImproveResult plain = run(0), lifted = run(0.05);
+  ASSERT_EQ(plain.status, Status::kOk) << plain.message;
+  ASSERT_EQ(lifted.status, Status::kOk) << lifted.message;
+  std::printf("lifted box, no smoothing: min SJ %.4f without the retraction below the floor, %.4f with "
+              "it (%zu nodes pulled back, %zu off the surface)\n",
+              plain.stats.min_sj_after, lifted.stats.min_sj_after, lifted.stats.fit_retracted,
+              lifted.stats.off_target_nodes);
+  ASSERT_LT(plain.stats.min_sj_after, 0.05) << "nothing under the floor: the test shows nothing";
+  EXPECT_GT(lifted.stats.fit_retracted, plain.stats.fit_retracted);
+  EXPECT_GE(lifted.stats.min_sj_after, 0.05 - 1e-9);
+  for (const ImproveResult* r : {&plain, &lifted}) ExpectValidFit(*r, fb);
+}
+
 TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
   // The rerun after a topological repair starts from this stage's own result. Snapping the
   // nodes the fit left off the surface back onto it can refold what the fit kept valid (on
