@@ -1055,8 +1055,7 @@ bool NearestOnConstraint(Work& w, uint32_t v, const Vec3& x, Vec3* p, CurvePos* 
  * the other boundary quads), the one with the highest worst SJ around the node is taken:
  * the node is then on the STL, at another place of its own patch or curve than the one
  * matching chose. Returns whether one was taken. */
-bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& x, const Vec3& p, const CurvePos& cp,
-               double floor) {
+bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& p, const CurvePos& cp, double floor) {
   const double l = NodeScale(w, v, Neighbours(w, v));
   if (!(l > 0)) return false;
   const uint8_t kind = w.kind[v];
@@ -1096,7 +1095,6 @@ bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& x, const V
     if (q > best) best = q, pick = static_cast<int>(i);
   }
   if (pick < 0) return false;
-  (void)x;
   for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = trials[pick].first[a];
   w.pending[v] = 0;
   if (kind == static_cast<uint8_t>(NodeKind::kCurve)) w.cpos[v] = trials[pick].second;
@@ -1108,7 +1106,8 @@ bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& x, const V
  * way there; the first trial that leaves every hex around it with SJ > kFoldSj and
  * SJ >= min(its current SJ, floor), and the node clear of every boundary quad it is not
  * on (Touches), is taken. With `nearest`, a node none of those trials can move tries the
- * closest point of its own patch or curve the same way (a node reaching it is on the STL).
+ * closest point of its own patch or curve the same way (a node reaching it is on the STL),
+ * and with `slide` then the points of that patch or curve around it (SlideOnto).
  * Returns the number of nodes moved. */
 std::size_t FitSweep(Work& w, double floor, bool nearest, bool slide, std::vector<uint8_t>* moved_out) {
   std::size_t moved = 0;
@@ -1145,7 +1144,7 @@ std::size_t FitSweep(Work& w, double floor, bool nearest, bool slide, std::vecto
     Vec3 p;
     const bool found = !taken && nearest && NearestOnConstraint(w, v, x, &p, &cp);
     if (found && !last && Length(Sub(p, x)) < Length(Sub(t, x))) taken = walk(v, x, p, cp, false);
-    if (!taken && found && slide) taken = SlideOnto(w, grid, v, x, p, cp, floor);
+    if (!taken && found && slide) taken = SlideOnto(w, grid, v, p, cp, floor);
     if (!taken) continue;
     if (!w.moved[v]) ++w.stats->nodes_moved;
     w.moved[v] = 1;
