@@ -1066,10 +1066,11 @@ bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& p, const C
       trials.push_back({w.proj->Point(w.id[v], c), c});
     }
   } else {
+    // A tangent frame at p, from the normal of p's own triangle (the one the closest-point
+    // query from x returned can be its neighbour across an edge: other bits on rocker_arm).
     Vec3 q, n;
     const bool any = kind == kAnySurface;
     if (!(any ? w.proj->OnSurface(p, &q, &n) : w.proj->OnPatch(w.id[v], p, &q, &n))) return false;
-    // A tangent frame at p.
     const Vec3 a = std::fabs(n[0]) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
     Vec3 t1 = Sub(a, Scale(n, Dot(a, n)));
     t1 = Scale(t1, 1.0 / Length(t1));
@@ -1090,9 +1091,10 @@ bool SlideOnto(Work& w, const QuadGrid& grid, uint32_t v, const Vec3& p, const C
   int pick = -1;
   for (std::size_t i = 0; i < trials.size(); ++i) {
     const Vec3& y = trials[i].first;
-    if (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, grid, v, y, kContactTol)) continue;
-    const double q = LocalMinSj(w, v, y);
-    if (q > best) best = q, pick = static_cast<int>(i);
+    // The fit's rule (KeepsHexes) and the worst SJ in one pass over the hexes.
+    const Around a = RateAround(w, v, y, floor);
+    if (a.inverted > 0 || !a.keeps || !(a.min_sj > best) || Touches(w, grid, v, y, kContactTol)) continue;
+    best = a.min_sj, pick = static_cast<int>(i);
   }
   if (pick < 0) return false;
   for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = trials[pick].first[a];
@@ -1142,7 +1144,7 @@ std::size_t FitSweep(Work& w, double floor, bool nearest, bool slide, std::vecto
     // the one matching chose) may be within it.
     CurvePos cp{};
     Vec3 p;
-    const bool found = !taken && nearest && NearestOnConstraint(w, v, x, &p, &cp);
+    const bool found = !taken && nearest && (!last || slide) && NearestOnConstraint(w, v, x, &p, &cp);
     if (found && !last && Length(Sub(p, x)) < Length(Sub(t, x))) taken = walk(v, x, p, cp, false);
     if (!taken && found && slide) taken = SlideOnto(w, grid, v, p, cp, floor);
     if (!taken) continue;
