@@ -28,6 +28,7 @@ const std::vector<Field>& Fields() {
       {"max-cells", &MeshOptions::max_cells, nullptr, 1, 2e9},
       {"max-triangles", &MeshOptions::max_triangles, nullptr, 1, 2e9},
       {"smooth-iterations", nullptr, &MeshOptions::smooth_iterations, 0, 1000},
+      {"topology-repair", nullptr, &MeshOptions::topology_repair, 0, 1},
       {"core-margin", &MeshOptions::core_margin, nullptr, 0, 1},
       {"experimental-stages", nullptr, &MeshOptions::experimental_stages, 0, 1},
   };
@@ -80,6 +81,8 @@ const std::vector<OptionInfo>& OptionTable() {
        "reject STL files with more triangles than this", "read"},
       {"smooth-iterations", "smoothIterations", "integer",
        "quality stage: smoothing sweeps", "final"},
+      {"topology-repair", "topologyRepair", "integer",
+       "1: the quality stage also tries the insertion at faces with three nodes on one feature curve (kept only if it helps; slow); 0: skip it", "final"},
       {"core-margin", "coreMargin", "number",
        "before matching, core cells closer to the surface than this fraction of their size are removed", "matched"},
       {"experimental-stages", "experimentalStages", "integer",

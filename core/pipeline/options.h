@@ -20,6 +20,10 @@ struct MeshOptions {
   double max_cells = 5'000'000;     ///< cell budget of the grid
   double max_triangles = 20'000'000;///< STL triangle limit
   int smooth_iterations = 20;       ///< quality stage: smoothing sweeps
+  /// quality stage: 1 tries the insertion at three-on-curve faces (smooth::ImproveOptions::
+  /// repair_topology); 0 (the default) skips it: it was kept on none of the 19 public models
+  /// and its rerun took about a third of a final run (README "Quality stage").
+  int topology_repair = 0;
   double core_margin = 0.3;         ///< core stage: cells nearer the surface than this x their size go
   /// 1: run the matched and final stages, which are experimental (they are off by default:
   /// they do not yet meet the issues' targets; see the README). 0: runs end at the core.

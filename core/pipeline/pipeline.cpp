@@ -40,7 +40,8 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
     return static_cast<int>(Stage::kGrid);
   if (a.core_margin != b.core_margin || a.experimental_stages != b.experimental_stages)
     return static_cast<int>(Stage::kCore);
-  if (a.smooth_iterations != b.smooth_iterations) return static_cast<int>(Stage::kFinal);
+  if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair)
+    return static_cast<int>(Stage::kFinal);
   return kStageCount;
 }
 
@@ -389,6 +390,7 @@ Status RunMatched(State& s, const ProgressFn& progress) {
 Status RunFinal(State& s, const ProgressFn& progress) {
   smooth::ImproveOptions o;
   o.iterations = s.options.smooth_iterations;
+  o.repair_topology = s.options.topology_repair != 0;
   smooth::ImproveResult r = smooth::ImproveQuality(
       s.meshes[static_cast<int>(Stage::kMatched)], s.matched_constraints, s.surface,
       s.features, *s.bvh, o, StageSpan(progress, Stage::kFinal, 0, 1));

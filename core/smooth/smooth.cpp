@@ -1891,7 +1891,13 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
       }
     }
   }
-  if (r.status != Status::kOk || !o.repair_topology) return r;
+  if (r.status != Status::kOk) return r;
+  if (!o.repair_topology) {  // the patterns are still counted for the report
+    const FeatureDefects d = FindFeatureDefects(r.mesh, r.constraints, f, o.repair_below_sj);
+    r.stats.wrap_hexes = d.wrap_hexes.size();
+    r.stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
+    return r;
+  }
   try {
     RepairTopology(s, f, bvh, o, &r);
   } catch (const std::bad_alloc&) {

@@ -51,6 +51,8 @@ struct ImproveOptions {
   /// face nodes on one CL are split by insertion; with pillow_patches, elements with two
   /// boundary faces at a CL or three face nodes on one CL also get a pillow layer under
   /// their SF patch (copies pillow_depth x the edge length inward); each kept only if it helps.
+  /// (The pipeline sets it from --topology-repair, 0 by default: the insertion was kept on
+  /// none of the 19 public models. Off, the two patterns are still counted in the stats.)
   bool repair_topology = true;
   double repair_below_sj = 0.3;
   double pillow_depth = 0.3;

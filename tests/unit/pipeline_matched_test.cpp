@@ -196,10 +196,9 @@ TEST(PipelineMatched, ExperimentalStagesGiveAFinalMeshWithNoInvertedElement) {
 }
 
 /** The pipeline run to `last` on a public model with the experimental stages on. */
-void RunExperimental(const std::string& name, Stage last, Pipeline* p) {
+void RunExperimental(const std::string& name, Stage last, Pipeline* p, MeshOptions o = {}) {
   const std::vector<uint8_t> bytes = ReadModel(name);
   ASSERT_FALSE(bytes.empty());
-  MeshOptions o;
   o.experimental_stages = 1;
   std::string error;
   ASSERT_EQ(p->SetOptions(o, &error), Status::kOk) << error;
@@ -292,8 +291,8 @@ TEST(PipelineMatched, MechTestChainRetriesMergeNoPatches) {
 // each had 2 such nodes (every element positive, the boundary overlapping itself). The
 // quality stage pulls such nodes back and fits them with a guard (u_block needs the node
 // side of it, dragknob also the quad side); counted here the way the judge counts them.
-void ExpectBoundaryNeverOnItself(const std::string& name, Pipeline& p) {
-  RunExperimental(name, Stage::kFinal, &p);
+void ExpectBoundaryNeverOnItself(const std::string& name, Pipeline& p, const MeshOptions& o = {}) {
+  RunExperimental(name, Stage::kFinal, &p, o);
   const HexMesh& m = p.MeshOf(Stage::kFinal);
   const std::vector<uint32_t> q = mesh::BoundaryQuads(m);
   ASSERT_FALSE(q.empty());
@@ -340,13 +339,16 @@ void ExpectBoundaryNeverOnItself(const std::string& name, Pipeline& p) {
   EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u) << name;
 }
 
-// Also on u_block (one final run for both): the insertion at three-on-curve faces is tried
-// and smoothed again from the result. That rerun once ended with 156 inverted elements (the
-// fit took the split's side hexes for buffer hexes, and snapping the nodes the first run left
-// off the STL refolded 276 elements); now it must end with none, whether it is kept or not.
+// Also on u_block (one final run for both), with --topology-repair 1: the insertion at
+// three-on-curve faces is tried and smoothed again from the result. That rerun once ended
+// with 156 inverted elements (the fit took the split's side hexes for buffer hexes, and
+// snapping the nodes the first run left off the STL refolded 276 elements); now it must end
+// with none, whether it is kept or not.
 TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheSplitRerunStaysValid) {
   Pipeline p;
-  ExpectBoundaryNeverOnItself("u_block.stl", p);
+  MeshOptions o;
+  o.topology_repair = 1;
+  ExpectBoundaryNeverOnItself("u_block.stl", p, o);
   const Warning* split = nullptr;
   for (const Warning& w : p.Warnings())
     if (w.code == "curve_split" || w.code == "curve_split_rejected") split = &w;
@@ -354,9 +356,19 @@ TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheSplitRerunStaysV
   std::printf("u_block: %s: %s\n", split->code.c_str(), split->message.c_str());
   EXPECT_NE(split->message.find(": inverted 0 -> 0,"), std::string::npos) << split->message;
 }
-TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItself) {
+// Also: by default (--topology-repair 0) the insertion at three-on-curve faces is not tried,
+// though dragknob has such faces below the repair threshold (it was kept on none of the 19
+// public models, and its rerun took about a third of a final run).
+TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndTheInsertionIsNotTried) {
   Pipeline p;
   ExpectBoundaryNeverOnItself("dragknob.stl", p);
+  for (const Warning& w : p.Warnings())
+    EXPECT_TRUE(w.code != "curve_split" && w.code != "curve_split_rejected") << w.code << ": " << w.message;
+  const std::string report = p.ReportJson();
+  const std::string key = "\"three_on_curve_hexes\":";
+  const std::size_t at = report.find(key);
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_GT(std::atoi(report.c_str() + at + key.size()), 0) << "no three-on-curve hex: this test shows nothing";
 }
 
 }  // namespace
