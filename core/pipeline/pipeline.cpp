@@ -88,7 +88,10 @@ double Now() {
 
 }  // namespace
 
-const char* StageName(Stage s) { return kStageNames[static_cast<int>(s)]; }
+const char* StageName(Stage s) {
+  const int i = static_cast<int>(s);
+  return i >= 0 && i < kStageCount ? kStageNames[i] : "unknown";
+}
 
 bool ParseStage(const std::string& name, Stage* out) {
   for (int i = 0; i < kStageCount; ++i) {

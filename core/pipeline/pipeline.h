@@ -20,7 +20,7 @@ namespace hex::pipeline {
 enum class Stage : int { kRead = 0, kFeatures, kGrid, kCore, kMatched, kFinal };
 inline constexpr int kStageCount = 6;
 
-/// "read", "features", "grid", "core", "matched", "final".
+/// "read", "features", "grid", "core", "matched", "final"; "unknown" for a value out of range.
 const char* StageName(Stage s);
 /// Parses a stage name; false when unknown.
 bool ParseStage(const std::string& name, Stage* out);

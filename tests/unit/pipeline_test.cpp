@@ -68,6 +68,16 @@ TEST(OptionsTest, BothSpellingsAndRangeChecks) {
   EXPECT_EQ(ValidateOptions(o, &msg), Status::kInvalidOption);
 }
 
+TEST(PipelineTest, StageNamesRoundTripAndOutOfRangeIsUnknown) {
+  for (int i = 0; i < kStageCount; ++i) {
+    Stage st;
+    ASSERT_TRUE(ParseStage(StageName(static_cast<Stage>(i)), &st));
+    EXPECT_EQ(static_cast<int>(st), i);
+  }
+  EXPECT_STREQ(StageName(static_cast<Stage>(kStageCount)), "unknown");
+  EXPECT_STREQ(StageName(static_cast<Stage>(-1)), "unknown");
+}
+
 TEST(PipelineTest, RunsToCoreAndReusesStages) {
   std::string stl = BoxStl();
   Pipeline p;
