@@ -30,6 +30,7 @@ const std::vector<Field>& Fields() {
       {"smooth-iterations", nullptr, &MeshOptions::smooth_iterations, 0, 1000},
       {"topology-repair", nullptr, &MeshOptions::topology_repair, 0, 1},
       {"core-margin", &MeshOptions::core_margin, nullptr, 0, 1},
+      {"margin-search", nullptr, &MeshOptions::margin_search, 0, 1},
       {"experimental-stages", nullptr, &MeshOptions::experimental_stages, 0, 1},
   };
   return f;
@@ -85,6 +86,8 @@ const std::vector<OptionInfo>& OptionTable() {
        "1: the quality stage also tries the insertion at faces with three nodes on one feature curve (kept only if it helps; slow); 0: skip it", "final"},
       {"core-margin", "coreMargin", "number",
        "before matching, core cells closer to the surface than this fraction of their size are removed", "matched"},
+      {"margin-search", "marginSearch", "integer",
+       "1: also try 2/3 and 1/2 of core-margin and keep the one whose buffer layer has the fewest folded hexes (at least 20% fewer); 0: core-margin as given", "matched"},
       {"experimental-stages", "experimentalStages", "integer",
        "1: also run the experimental matched and final stages (see the README); 0: end at the core", "core"},
       {"sizing", "sizing", "json",

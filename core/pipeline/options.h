@@ -25,6 +25,10 @@ struct MeshOptions {
   /// and its rerun took about a third of a final run (README "Quality stage").
   int topology_repair = 0;
   double core_margin = 0.3;         ///< core stage: cells nearer the surface than this x their size go
+  /// core stage, before matching: 1 also tries 2/3 and 1/2 of core_margin and keeps the one
+  /// whose buffer layer has the fewest folded hexes, if at least 20 % fewer than
+  /// core_margin's own (RunCore in pipeline.cpp); 0 uses core_margin as given.
+  int margin_search = 1;
   /// 1: run the matched and final stages, which are experimental (they are off by default:
   /// they do not yet meet the issues' targets; see the README). 0: runs end at the core.
   int experimental_stages = 0;

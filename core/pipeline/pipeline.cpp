@@ -38,7 +38,8 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
       a.min_layers != b.min_layers || a.alpha != b.alpha || a.max_cells != b.max_cells ||
       a.sizing != b.sizing)
     return static_cast<int>(Stage::kGrid);
-  if (a.core_margin != b.core_margin || a.experimental_stages != b.experimental_stages)
+  if (a.core_margin != b.core_margin || a.margin_search != b.margin_search ||
+      a.experimental_stages != b.experimental_stages)
     return static_cast<int>(Stage::kCore);
   if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair)
     return static_cast<int>(Stage::kFinal);
@@ -337,10 +338,57 @@ Status RunCore(State& s, const ProgressFn& progress) {
   // The margin and the visibility cleanup make room for the matching stage's buffer layer.
   // Where the core is the output (experimental-stages 0) they would only erode the mesh:
   // joint at the defaults loses 36% of its volume with the 0.3 margin against 19% without.
-  co.margin = StageAvailable(Stage::kMatched, s.options) ? s.options.core_margin : 0.0;
-  co.visible_normals = StageAvailable(Stage::kMatched, s.options);
-  mesh::CoreResult cr = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
-                                          StageSpan(progress, Stage::kCore, 0, 1));
+  const bool matching = StageAvailable(Stage::kMatched, s.options);
+  co.margin = matching ? s.options.core_margin : 0.0;
+  co.visible_normals = matching;
+  // Margin search: a margin that leaves the buffer layer with clearly fewer folded hexes
+  // leaves the quality stage less to pull back off the STL. Measured on the 19 public models
+  // (README "Status", core): where it cuts the folds by 20 % or more, the final mesh is
+  // better on most (spool: core 17 pieces -> 1, volume -20 % -> -1 %), where it cuts them less
+  // it can be worse (dragknob at 0.2: 297 -> 273 folds, and its boundary overlaps itself).
+  std::vector<double> margins = {co.margin};
+  if (matching && s.options.margin_search && co.margin > 0)
+    margins = {co.margin, std::round(co.margin * 2 / 3 * 1e9) / 1e9, co.margin / 2};  // 0.3: 0.2, 0.15
+  s.core_info.margins_tried.clear();
+  mesh::CoreResult cr;
+  std::size_t best_folds = 0;
+  const double span = 1.0 / static_cast<double>(margins.size());
+  for (std::size_t i = 0; i < margins.size(); ++i) {
+    co.margin = margins[i];
+    mesh::CoreResult ci = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
+                                            StageSpan(progress, Stage::kCore, i * span, (i + 0.5) * span));
+    if (ci.status == Status::kCancelled) {
+      s.message = ci.message;
+      return ci.status;
+    }
+    if (ci.status != Status::kOk && i > 0) continue;
+    if (ci.status != Status::kOk || margins.size() == 1) {  // the given margin, as it is
+      cr = std::move(ci);
+      s.core_info.margin = margins[0];
+      break;
+    }
+    match::MatchResult mr = match::MatchBoundary(ci.mesh, s.surface, s.features, *s.bvh, match::MatchOptions{},
+                                                 StageSpan(progress, Stage::kCore, (i + 0.5) * span, (i + 1) * span));
+    if (mr.status == Status::kCancelled) {
+      s.message = mr.message;
+      return mr.status;
+    }
+    if (mr.status != Status::kOk) {
+      if (i > 0) continue;
+      cr = std::move(ci);  // the matched stage will report why
+      s.core_info.margin = margins[0];
+      break;
+    }
+    const std::size_t folds = mr.stats.unrepaired_folds;
+    s.core_info.margins_tried.push_back({margins[i], folds});
+    // The given margin unless another one folds at least 20 % fewer (and the fewest).
+    const bool take = i == 0 || (5 * folds <= 4 * s.core_info.margins_tried[0].second && folds < best_folds);
+    if (take) {
+      cr = std::move(ci);
+      best_folds = folds;
+      s.core_info.margin = margins[i];
+    }
+  }
   if (cr.status != Status::kOk) {
     s.message = cr.message;
     const Box3& b = s.stats.bbox;
@@ -354,8 +402,10 @@ Status RunCore(State& s, const ProgressFn& progress) {
     }
     return cr.status;
   }
-  s.core_info = {cr.inside_cells, cr.removed_for_margin, cr.removed_for_manifold,
-                 cr.removed_for_visibility};
+  s.core_info.inside_cells = cr.inside_cells;
+  s.core_info.removed_for_margin = cr.removed_for_margin;
+  s.core_info.removed_for_manifold = cr.removed_for_manifold;
+  s.core_info.removed_for_visibility = cr.removed_for_visibility;
   // What the core lost of the solid (mesh_stats.h): pieces and volume, warned when fragmented.
   mesh::CoreStats cs = mesh::MeasureCore(cr.mesh, s.surface, s.stats.volume);
   s.core_info.pieces = cs.pieces;

@@ -200,6 +200,15 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     w.Key("pieces").Int(s.core_info.pieces);
     w.Key("bodies").Int(s.core_info.bodies);
     w.Key("volume_fraction").Number(s.core_info.volume_fraction);
+    w.Key("margin").Number(s.core_info.margin);
+    w.Key("margins_tried").BeginArray();
+    for (const auto& [margin, folds] : s.core_info.margins_tried) {
+      w.BeginObject();
+      w.Key("margin").Number(margin);
+      w.Key("unrepaired_folds").Int(folds);
+      w.EndObject();
+    }
+    w.EndArray();
     w.EndObject();
   }
 }

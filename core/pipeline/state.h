@@ -45,6 +45,10 @@ struct CoreInfo {
   std::size_t pieces = 0;        ///< face-connected components of the core mesh
   std::size_t bodies = 0;        ///< bodies of the input surface (mesh::BodyCount)
   double volume_fraction = 0;    ///< core hex volume / the solid's volume
+  /// Before matching: the margin used, and each margin tried with the folded buffer hexes
+  /// its matching left (MeshOptions::margin_search; one entry without the search).
+  double margin = 0;
+  std::vector<std::pair<double, std::size_t>> margins_tried;
 };
 
 struct Pipeline::State {

@@ -165,6 +165,9 @@ TEST(PipelineMatched, ExperimentalStagesGiveAFinalMeshWithNoInvertedElement) {
   Pipeline p;
   MeshOptions o;
   o.experimental_stages = 1;
+  // At the 0.3 margin the sphere's buffer layer has one fold for the quality stage to undo;
+  // the margin search would pick 0.2, which has none.
+  o.margin_search = 0;
   std::string error;
   ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
   ASSERT_EQ(p.Load(bytes.data(), bytes.size(), "sphere.stl"), Status::kOk) << p.LastMessage();
@@ -337,6 +340,61 @@ void ExpectBoundaryNeverOnItself(const std::string& name, Pipeline& p, const Mes
   }
   EXPECT_EQ(on_other, 0u) << name << ": boundary nodes lying on another boundary quad";
   EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u) << name;
+}
+
+/** The report's core.margins_tried as (margin, unrepaired folds), and core.margin. */
+std::vector<std::pair<double, long>> MarginsTried(const std::string& report, double* chosen) {
+  std::vector<std::pair<double, long>> out;
+  const std::string key = "\"margins_tried\":[";
+  const std::size_t at = report.find(key);
+  if (at == std::string::npos) return out;
+  const std::size_t end = report.find(']', at);
+  std::size_t pos = at + key.size();
+  while (true) {
+    pos = report.find("{\"margin\":", pos);
+    if (pos == std::string::npos || pos > end) break;
+    double m = 0;
+    long folds = -1;
+    if (std::sscanf(report.c_str() + pos, "{\"margin\":%lf,\"unrepaired_folds\":%ld", &m, &folds) == 2)
+      out.push_back({m, folds});
+    ++pos;
+  }
+  const std::size_t c = report.rfind("\"margin\":", at);
+  if (c != std::string::npos) *chosen = std::atof(report.c_str() + c + 9);
+  return out;
+}
+
+// The margin search (--margin-search 1, the default): 0.3, 0.2 and 0.15 are tried, each with
+// a matching, and a smaller margin is kept only if its buffer layer has at least 20 % fewer
+// folded hexes than 0.3's, and the fewest. On spool, whose core falls into 17 pieces at 0.3,
+// 0.15 leaves 1 piece; with --margin-search 0 the given margin is used as it is.
+TEST(PipelineMatched, MarginSearchKeepsTheMarginWithClearlyFewerFolds) {
+  Pipeline p;
+  RunExperimental("spool.stl", Stage::kMatched, &p);
+  double chosen = -1;
+  const auto tried = MarginsTried(p.ReportJson(), &chosen);
+  ASSERT_EQ(tried.size(), 3u) << p.ReportJson().substr(0, 2000);
+  EXPECT_EQ(tried[0].first, 0.3);
+  EXPECT_EQ(tried[1].first, 0.2);
+  EXPECT_EQ(tried[2].first, 0.15);
+  std::size_t best = 0;
+  for (std::size_t i = 1; i < tried.size(); ++i)
+    if (5 * tried[i].second <= 4 * tried[0].second && tried[i].second < tried[best].second) best = i;
+  EXPECT_EQ(chosen, tried[best].first);
+  EXPECT_NE(best, 0u) << "spool's folds at 0.3 / 0.2 / 0.15: " << tried[0].second << " / "
+                      << tried[1].second << " / " << tried[2].second;
+  const std::string report = p.ReportJson();
+  const std::size_t at = report.find("\"unrepaired_folds\":", report.find("\"matching\""));
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_EQ(std::atol(report.c_str() + at + 19), tried[best].second) << "the matched stage is the chosen core's";
+
+  Pipeline q;
+  MeshOptions o;
+  o.margin_search = 0;
+  RunExperimental("spool.stl", Stage::kMatched, &q, o);
+  const auto one = MarginsTried(q.ReportJson(), &chosen);
+  EXPECT_TRUE(one.empty());
+  EXPECT_EQ(chosen, 0.3);
 }
 
 // Also on u_block (one final run for both), with --topology-repair 1: the insertion at
