@@ -360,13 +360,11 @@ std::size_t ApplyMargin(const HexMesh& g, const std::vector<double>& size, doubl
 
 }  // namespace
 
-CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geometry::Bvh& bvh,
-                       const CoreOptions& options, const FractionFn& progress) {
-  (void)surface;
-  CoreResult r;
+CoreCells ClassifyCells(const HexMesh& grid, const geometry::Bvh& bvh, const FractionFn& progress) {
+  CoreCells r;
   const std::size_t nh = grid.HexCount();
   std::vector<uint8_t> near(nh, 0);
-  std::vector<double> size(nh, 0);
+  r.size.assign(nh, 0);
   for (std::size_t h = 0; h < nh; ++h) {
     if (progress && (h & 0xffff) == 0 && !progress(0.1 * h / double(nh + 1))) {
       r.status = Status::kCancelled;
@@ -374,21 +372,48 @@ CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geomet
       return r;
     }
     Box3 b = HexBox(grid, h);
-    size[h] = BoxSize(b);
+    r.size[h] = BoxSize(b);
     near[h] = bvh.BoxOverlapsAny(b) ? 1 : 0;
   }
   std::vector<uint8_t> node_in;
-  if (!ClassifyNodes(grid, near, size, bvh, progress, &node_in)) {
+  if (!ClassifyNodes(grid, near, r.size, bvh, progress, &node_in)) {
     r.status = Status::kCancelled;
     r.message = "cancelled while classifying grid nodes";
     return r;
   }
-  std::vector<uint8_t> keep = InsideCells(grid, node_in, near, size, bvh);
+  r.inside = InsideCells(grid, node_in, near, r.size, bvh);
+  return r;
+}
+
+CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geometry::Bvh& bvh,
+                       const CoreOptions& options, const FractionFn& progress) {
+  (void)surface;
+  CoreCells cells = ClassifyCells(grid, bvh, progress);
+  if (cells.status != Status::kOk) {
+    CoreResult r;
+    r.status = cells.status;
+    r.message = cells.message;
+    return r;
+  }
   if (progress && !progress(0.7)) {
+    CoreResult r;
     r.status = Status::kCancelled;
     r.message = "cancelled while selecting core cells";
     return r;
   }
+  return ExtractCore(grid, cells, bvh, options);
+}
+
+CoreResult ExtractCore(const HexMesh& grid, const CoreCells& cells, const geometry::Bvh& bvh,
+                       const CoreOptions& options) {
+  CoreResult r;
+  if (cells.inside.size() != grid.HexCount() || cells.size.size() != grid.HexCount()) {
+    r.status = Status::kInvalidOption;
+    r.message = "core: the cell classification is not of this grid";
+    return r;
+  }
+  std::vector<uint8_t> keep = cells.inside;
+  const std::vector<double>& size = cells.size;
   r.inside_cells = static_cast<std::size_t>(std::count(keep.begin(), keep.end(), 1));
   r.removed_for_margin = ApplyMargin(grid, size, options.margin, bvh, &keep);
   const std::vector<int64_t> nb = FaceNeighbors(grid);

@@ -54,6 +54,24 @@ struct CoreResult {
 CoreResult ExtractCore(const HexMesh& grid, const Surface& surface, const geometry::Bvh& bvh,
                        const CoreOptions& options = {}, const FractionFn& progress = nullptr);
 
+/// The part of ExtractCore that CoreOptions do not change: which cells of `grid` are inside
+/// (8 corners and centroid) and each cell's size (its bounding box's longest side), so that
+/// ExtractCore can run with several margins on one grid (the pipeline's margin search)
+/// without classifying it again. kCancelled if progress returned false.
+struct CoreCells {
+  Status status = Status::kOk;
+  std::string message;
+  std::vector<uint8_t> inside;  ///< #H
+  std::vector<double> size;     ///< #H
+};
+CoreCells ClassifyCells(const HexMesh& grid, const geometry::Bvh& bvh,
+                        const FractionFn& progress = nullptr);
+
+/// ExtractCore from ClassifyCells(grid, bvh)'s result: the same result as ExtractCore(grid,
+/// surface, bvh, options). kInvalidOption when `cells` is not of grid's size.
+CoreResult ExtractCore(const HexMesh& grid, const CoreCells& cells, const geometry::Bvh& bvh,
+                       const CoreOptions& options = {});
+
 /// The same for the cells of a grid (built into its conforming mesh first).
 CoreResult ExtractCore(const grid::Grid& grid, const Surface& surface, const geometry::Bvh& bvh,
                        const CoreOptions& options = {}, const FractionFn& progress = nullptr);

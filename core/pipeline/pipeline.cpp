@@ -350,17 +350,22 @@ Status RunCore(State& s, const ProgressFn& progress) {
   if (matching && s.options.margin_search && co.margin > 0)
     margins = {co.margin, std::round(co.margin * 2 / 3 * 1e9) / 1e9, co.margin / 2};  // 0.3: 0.2, 0.15
   s.core_info.margins_tried.clear();
+  // Which cells are inside does not depend on the margin: classified once.
+  const mesh::CoreCells cells = mesh::ClassifyCells(s.meshes[2], *s.bvh, StageSpan(progress, Stage::kCore, 0, 0.5));
+  if (cells.status != Status::kOk) {
+    s.message = cells.message;
+    return cells.status;
+  }
   mesh::CoreResult cr;
   std::size_t best_folds = 0;
-  const double span = 1.0 / static_cast<double>(margins.size());
+  const double span = 0.5 / static_cast<double>(margins.size());
   for (std::size_t i = 0; i < margins.size(); ++i) {
     co.margin = margins[i];
-    mesh::CoreResult ci = mesh::ExtractCore(s.meshes[2], s.surface, *s.bvh, co,
-                                            StageSpan(progress, Stage::kCore, i * span, (i + 0.5) * span));
-    if (ci.status == Status::kCancelled) {
-      s.message = ci.message;
-      return ci.status;
+    if (progress && !progress(Stage::kCore, 0.5 + i * span)) {
+      s.message = "cancelled";
+      return Status::kCancelled;
     }
+    mesh::CoreResult ci = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, co);
     if (ci.status != Status::kOk && i > 0) continue;
     if (ci.status != Status::kOk || margins.size() == 1) {  // the given margin, as it is
       cr = std::move(ci);
@@ -368,7 +373,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
       break;
     }
     match::MatchResult mr = match::MatchBoundary(ci.mesh, s.surface, s.features, *s.bvh, match::MatchOptions{},
-                                                 StageSpan(progress, Stage::kCore, (i + 0.5) * span, (i + 1) * span));
+                                                 StageSpan(progress, Stage::kCore, 0.5 + i * span, 0.5 + (i + 1) * span));
     if (mr.status == Status::kCancelled) {
       s.message = mr.message;
       return mr.status;

@@ -135,6 +135,40 @@ TEST(CoreMeshTest, AdaptiveGridCoreIsManifoldAndHonoursTheMargin) {
   }
 }
 
+// The pipeline's margin search classifies the cells once (ClassifyCells) and extracts the
+// core for each margin from that: the same cores as ExtractCore on its own, bit for bit.
+TEST(CoreMeshTest, ClassifiedCellsGiveTheSameCoreForEveryMargin) {
+  Surface s = testing::Sphere({0, 0, 0}, 1);
+  testing::FinishSurface(&s);
+  geometry::Bvh bvh(s);
+  grid::Grid g = grid::UniformGrid(grid::CoarseGrid(BoundsOf(s), 0.5), 1);
+  mesh::ConformingResult c = mesh::BuildConformingGrid(g);
+  ASSERT_EQ(c.status, Status::kOk);
+  const mesh::CoreCells cells = mesh::ClassifyCells(c.mesh, bvh);
+  ASSERT_EQ(cells.status, Status::kOk);
+  ASSERT_EQ(cells.inside.size(), c.mesh.HexCount());
+  std::size_t removed = 0;
+  for (double margin : {0.0, 0.15, 0.2, 0.3}) {
+    mesh::CoreOptions o;
+    o.margin = margin;
+    o.visible_normals = margin > 0;
+    const mesh::CoreResult a = mesh::ExtractCore(c.mesh, s, bvh, o);
+    const mesh::CoreResult b = mesh::ExtractCore(c.mesh, cells, bvh, o);
+    ASSERT_EQ(a.status, Status::kOk) << a.message;
+    ASSERT_EQ(b.status, Status::kOk) << b.message;
+    EXPECT_EQ(a.mesh.hexes, b.mesh.hexes) << margin;
+    EXPECT_EQ(a.mesh.positions, b.mesh.positions) << margin;
+    EXPECT_EQ(a.removed_for_margin, b.removed_for_margin) << margin;
+    EXPECT_EQ(a.removed_for_visibility, b.removed_for_visibility) << margin;
+    EXPECT_GE(a.removed_for_margin, removed) << "a larger margin removes at least as many cells";
+    removed = a.removed_for_margin;
+  }
+  EXPECT_GT(removed, 0u);
+  mesh::CoreCells wrong = cells;
+  wrong.inside.pop_back();
+  EXPECT_EQ(mesh::ExtractCore(c.mesh, wrong, bvh).status, Status::kInvalidOption);
+}
+
 // Property: a union of random overlapping spheres gives many edge- and vertex-touching cell
 // configurations; after cleanup the core boundary must be a closed, oriented 2-manifold.
 /** Eight random spheres (centres in `pos`^3, radii from `rad`), finished as one surface. */
