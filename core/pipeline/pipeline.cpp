@@ -358,6 +358,8 @@ Status RunCore(State& s, const ProgressFn& progress) {
   }
   mesh::CoreResult cr;
   std::size_t best_folds = 0;
+  // The given margin left no cell (a part about two cells thick): the smaller ones may.
+  bool given_empty = false;
   const double span = 0.5 / static_cast<double>(margins.size());
   for (std::size_t i = 0; i < margins.size(); ++i) {
     co.margin = margins[i];
@@ -366,6 +368,12 @@ Status RunCore(State& s, const ProgressFn& progress) {
       return Status::kCancelled;
     }
     mesh::CoreResult ci = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, co);
+    if (ci.status == Status::kEmptyInput && i == 0 && margins.size() > 1) {
+      cr = std::move(ci);  // its message stands if no smaller margin keeps a cell either
+      s.core_info.margin = margins[0];
+      given_empty = true;
+      continue;
+    }
     if (ci.status != Status::kOk && i > 0) continue;
     if (ci.status != Status::kOk || margins.size() == 1) {  // the given margin, as it is
       cr = std::move(ci);
@@ -386,13 +394,24 @@ Status RunCore(State& s, const ProgressFn& progress) {
     }
     const std::size_t folds = mr.stats.unrepaired_folds;
     s.core_info.margins_tried.push_back({margins[i], folds});
-    // The given margin unless another one folds at least 20 % fewer (and the fewest).
-    const bool take = i == 0 || (5 * folds <= 4 * s.core_info.margins_tried[0].second && folds < best_folds);
+    // The given margin unless another one folds at least 20 % fewer (and the fewest); when
+    // the given one left nothing, the one of the others that folds fewest.
+    const bool take = given_empty ? cr.status != Status::kOk || folds < best_folds
+                                  : i == 0 || (5 * folds <= 4 * s.core_info.margins_tried[0].second &&
+                                               folds < best_folds);
     if (take) {
       cr = std::move(ci);
       best_folds = folds;
       s.core_info.margin = margins[i];
     }
+  }
+  if (given_empty && cr.status == Status::kOk) {
+    std::string given, used;
+    util::AppendJsonNumber(margins[0], &given);
+    util::AppendJsonNumber(s.core_info.margin, &used);
+    cr.warnings.push_back({"core_margin_reduced",
+                           "at --core-margin " + given + " no core cell was left (the part is about two cells "
+                           "thick); the core uses margin " + used + " (margin search), so its buffer layer is thinner"});
   }
   if (cr.status != Status::kOk) {
     s.message = cr.message;

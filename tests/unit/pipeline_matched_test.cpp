@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <array>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -395,6 +396,59 @@ TEST(PipelineMatched, MarginSearchKeepsTheMarginWithClearlyFewerFolds) {
   const auto one = MarginsTried(q.ReportJson(), &chosen);
   EXPECT_TRUE(one.empty());
   EXPECT_EQ(chosen, 0.3);
+}
+
+/** Binary STL bytes of the box [lo, hi] (12 triangles, outward). */
+std::vector<uint8_t> BoxStl(const std::array<float, 3>& lo, const std::array<float, 3>& hi) {
+  const float v[8][3] = {{lo[0], lo[1], lo[2]}, {hi[0], lo[1], lo[2]}, {hi[0], hi[1], lo[2]}, {lo[0], hi[1], lo[2]},
+                         {lo[0], lo[1], hi[2]}, {hi[0], lo[1], hi[2]}, {hi[0], hi[1], hi[2]}, {lo[0], hi[1], hi[2]}};
+  const int f[12][3] = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                        {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
+  std::vector<uint8_t> b(80, 0);
+  auto put = [&b](const void* p, std::size_t n) {
+    const uint8_t* c = static_cast<const uint8_t*>(p);
+    b.insert(b.end(), c, c + n);
+  };
+  const uint32_t count = 12;
+  put(&count, 4);
+  for (const auto& t : f) {
+    const float normal[3] = {0, 0, 0};
+    put(normal, 12);
+    for (int k = 0; k < 3; ++k) put(v[t[k]], 12);
+    const uint16_t attr = 0;
+    put(&attr, 2);
+  }
+  return b;
+}
+
+// A plate 2.4 level-1 cells thick (1 x 1 x 0.1 at --max-level 1): at the 0.3 margin no core
+// cell is left, and the run used to stop with "no grid cell lies inside the solid". The
+// margin search then takes the smaller margin that folds fewest, and says so.
+TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
+  const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
+  MeshOptions o;
+  o.experimental_stages = 1;
+  o.max_level = 1;
+  Pipeline p;
+  std::string error;
+  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
+  ASSERT_EQ(p.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  double chosen = -1;
+  const auto tried = MarginsTried(p.ReportJson(), &chosen);
+  ASSERT_FALSE(tried.empty());
+  EXPECT_LT(chosen, 0.3);
+  for (const auto& t : tried) EXPECT_LT(t.first, 0.3) << "a margin that left no cell is not listed";
+  EXPECT_TRUE(Warned(p, "core_margin_reduced"));
+  const quality::QualitySummary q = quality::Summarize(p.MeshOf(Stage::kFinal), nullptr);
+  EXPECT_EQ(q.inverted, 0u);
+  EXPECT_GT(p.MeshOf(Stage::kCore).HexCount(), 0u);
+
+  o.margin_search = 0;
+  Pipeline q0;
+  ASSERT_EQ(q0.SetOptions(o, &error), Status::kOk) << error;
+  ASSERT_EQ(q0.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << q0.LastMessage();
+  EXPECT_EQ(q0.RunTo(Stage::kFinal), Status::kEmptyInput) << "the 0.3 margin no longer empties the plate";
 }
 
 // Also on u_block (one final run for both), with --topology-repair 1: the insertion at
