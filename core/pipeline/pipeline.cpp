@@ -420,10 +420,11 @@ Status RunCore(State& s, const ProgressFn& progress) {
     if (cr.status == Status::kEmptyInput && !(s.stats.volume > 1e-9 * scale * scale * scale)) {
       s.message = "the surface encloses no volume (" + std::to_string(s.stats.volume) +
                   "): a flat or open sheet has no inside to mesh";
-    } else if (cr.status == Status::kEmptyInput) {
+    } else if (cr.status == Status::kEmptyInput && cr.removed_for_margin == 0 &&
+               cr.removed_for_visibility == 0) {
       s.message = "no grid cell lies inside the solid: the cells are too coarse for this "
                   "model; " + EmptyCoreAdvice(s);
-    }
+    }  // else cells were inside and the margin or the visibility cleanup took them all: ExtractCore says which
     return cr.status;
   }
   s.core_info.inside_cells = cr.inside_cells;

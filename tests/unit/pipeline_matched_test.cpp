@@ -422,7 +422,8 @@ std::vector<uint8_t> BoxStl(const std::array<float, 3>& lo, const std::array<flo
 }
 
 // A plate 2.4 level-1 cells thick (1 x 1 x 0.1 at --max-level 1): at the 0.3 margin no core
-// cell is left, and the run used to stop with "no grid cell lies inside the solid". The
+// cell is left, and the run used to stop with "no grid cell lies inside the solid" (though
+// cells were inside: the margin removed them all; that message now says so). The
 // margin search then takes the smaller margin that folds fewest, and says so.
 TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
   const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
@@ -449,6 +450,8 @@ TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
   ASSERT_EQ(q0.SetOptions(o, &error), Status::kOk) << error;
   ASSERT_EQ(q0.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << q0.LastMessage();
   EXPECT_EQ(q0.RunTo(Stage::kFinal), Status::kEmptyInput) << "the 0.3 margin no longer empties the plate";
+  // The message names the margin (cells were inside), not "no grid cell lies inside".
+  EXPECT_NE(q0.LastMessage().find("--core-margin"), std::string::npos) << q0.LastMessage();
 }
 
 // Also on u_block (one final run for both), with --topology-repair 1: the insertion at
