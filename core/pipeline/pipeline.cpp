@@ -357,6 +357,9 @@ Status RunCore(State& s, const ProgressFn& progress) {
     return cells.status;
   }
   mesh::CoreResult cr;
+  std::unique_ptr<match::MatchResult> kept_match;  // the matching of cr, when searched
+  s.searched_match.reset();
+  s.core_info.margin = margins[0];
   std::size_t best_folds = 0;
   // The given margin left no cell (a part about two cells thick): the smaller ones may.
   bool given_empty = false;
@@ -368,31 +371,30 @@ Status RunCore(State& s, const ProgressFn& progress) {
       return Status::kCancelled;
     }
     mesh::CoreResult ci = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, co);
-    if (ci.status == Status::kEmptyInput && i == 0 && margins.size() > 1) {
+    if (ci.status != Status::kOk) {
+      if (i > 0) continue;  // a smaller margin that keeps nothing is not tried further
+      given_empty = ci.status == Status::kEmptyInput && margins.size() > 1;
       cr = std::move(ci);  // its message stands if no smaller margin keeps a cell either
-      s.core_info.margin = margins[0];
-      given_empty = true;
-      continue;
+      if (given_empty) continue;
+      break;
     }
-    if (ci.status != Status::kOk && i > 0) continue;
-    if (ci.status != Status::kOk || margins.size() == 1) {  // the given margin, as it is
+    if (margins.size() == 1) {  // the given margin, as it is
       cr = std::move(ci);
-      s.core_info.margin = margins[0];
       break;
     }
-    match::MatchResult mr = match::MatchBoundary(ci.mesh, s.surface, s.features, *s.bvh, match::MatchOptions{},
-                                                 StageSpan(progress, Stage::kCore, 0.5 + i * span, 0.5 + (i + 1) * span));
-    if (mr.status == Status::kCancelled) {
-      s.message = mr.message;
-      return mr.status;
+    auto mr = std::make_unique<match::MatchResult>(
+        match::MatchBoundary(ci.mesh, s.surface, s.features, *s.bvh, match::MatchOptions{},
+                             StageSpan(progress, Stage::kCore, 0.5 + i * span, 0.5 + (i + 1) * span)));
+    if (mr->status == Status::kCancelled) {
+      s.message = mr->message;
+      return mr->status;
     }
-    if (mr.status != Status::kOk) {
+    if (mr->status != Status::kOk) {
       if (i > 0) continue;
-      cr = std::move(ci);  // the matched stage will report why
-      s.core_info.margin = margins[0];
+      cr = std::move(ci);  // the matched stage will match it again and report why
       break;
     }
-    const std::size_t folds = mr.stats.unrepaired_folds;
+    const std::size_t folds = mr->stats.unrepaired_folds;
     s.core_info.margins_tried.push_back({margins[i], folds});
     // The given margin unless another one folds at least 20 % fewer (and the fewest); when
     // the given one left nothing, the one of the others that folds fewest.
@@ -401,6 +403,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
                                                folds < best_folds);
     if (take) {
       cr = std::move(ci);
+      kept_match = std::move(mr);
       best_folds = folds;
       s.core_info.margin = margins[i];
     }
@@ -445,14 +448,19 @@ Status RunCore(State& s, const ProgressFn& progress) {
   if (mesh::Fragmented(cs)) cr.warnings.push_back(mesh::FragmentationWarning(cs, s.stats.open_edges));
   s.meshes[3] = std::move(cr.mesh);
   s.warnings[3] = std::move(cr.warnings);
+  s.searched_match = std::move(kept_match);
   return Status::kOk;
 }
 
 /** Buffer layer and feature capture on the core mesh (core/match). */
 Status RunMatched(State& s, const ProgressFn& progress) {
+  // The margin search already matched this core (the same result: matching is deterministic).
   match::MatchResult mr =
-      match::MatchBoundary(s.meshes[static_cast<int>(Stage::kCore)], s.surface, s.features, *s.bvh,
-                           match::MatchOptions{}, StageSpan(progress, Stage::kMatched, 0, 1));
+      s.searched_match ? std::move(*s.searched_match)
+                       : match::MatchBoundary(s.meshes[static_cast<int>(Stage::kCore)], s.surface, s.features,
+                                              *s.bvh, match::MatchOptions{},
+                                              StageSpan(progress, Stage::kMatched, 0, 1));
+  s.searched_match.reset();
   if (mr.status != Status::kOk) {
     s.message = mr.message;
     return mr.status;

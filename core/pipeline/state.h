@@ -69,6 +69,9 @@ struct Pipeline::State {
   GridInfo grid_info;
   grid::Grid grid;
   CoreInfo core_info;
+  /// The margin search's matching of the core it kept (MeshOptions::margin_search), for the
+  /// matched stage to take instead of matching the same core again; empty otherwise.
+  std::unique_ptr<match::MatchResult> searched_match;
   match::MatchStats match_stats;             ///< the matched stage's counts (report `matching`)
   mesh::NodeConstraints matched_constraints; ///< per node of meshes[kMatched], for the final stage
   /// The quality stage's constraints (released curve nodes become surface nodes) and counts.

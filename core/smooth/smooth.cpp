@@ -1812,14 +1812,15 @@ void SplitAtCurves(const Surface& s, const features::Features& f, const geometry
   r->stats.topology_ops += 1;
 }
 
-/** Topological repair: the insertion at three-on-curve faces, then (pillow_patches) a pillow
- * under the patches of the paper's two patterns, each smoothed again from the result and
- * kept only if RepairBetter. */
+/** Topological repair: counts the paper's two patterns, then (repair_topology) the insertion
+ * at three-on-curve faces and (pillow_patches) a pillow under the patches of the patterns,
+ * each smoothed again from the result and kept only if RepairBetter. */
 void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                     const ImproveOptions& o, ImproveResult* r) {
   FeatureDefects d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
   r->stats.wrap_hexes = d.wrap_hexes.size();
   r->stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
+  if (!o.repair_topology) return;  // the patterns are still counted for the report
   if (!d.three_on_curve_hexes.empty()) {
     SplitAtCurves(s, f, bvh, o, d.three_on_curve_hexes, r);
     if (r->stats.split_hexes > 0) d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
@@ -1892,12 +1893,6 @@ ImproveResult ImproveQuality(const HexMesh& m, const mesh::NodeConstraints& c,
     }
   }
   if (r.status != Status::kOk) return r;
-  if (!o.repair_topology) {  // the patterns are still counted for the report
-    const FeatureDefects d = FindFeatureDefects(r.mesh, r.constraints, f, o.repair_below_sj);
-    r.stats.wrap_hexes = d.wrap_hexes.size();
-    r.stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
-    return r;
-  }
   try {
     RepairTopology(s, f, bvh, o, &r);
   } catch (const std::bad_alloc&) {
