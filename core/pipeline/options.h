@@ -24,6 +24,9 @@ struct MeshOptions {
   /// repair_topology); 0 (the default) skips it: it was kept on none of the 19 public models
   /// and its rerun took about a third of a final run (README "Quality stage").
   int topology_repair = 0;
+  /// quality stage: 1 (the default) runs the global untangling (smooth::ImproveOptions::
+  /// elastic, core/smooth/elastic.h) before the node-by-node phases; 0 skips it.
+  int global_untangle = 1;
   double core_margin = 0.3;         ///< core stage: cells nearer the surface than this x their size go
   /// core stage, before matching: 1 also tries 2/3 and 1/2 of core_margin and keeps the one
   /// whose buffer layer has the fewest folded hexes, if at least 20 % fewer than

@@ -41,7 +41,8 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
   if (a.core_margin != b.core_margin || a.margin_search != b.margin_search ||
       a.experimental_stages != b.experimental_stages)
     return static_cast<int>(Stage::kCore);
-  if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair)
+  if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair ||
+      a.global_untangle != b.global_untangle)
     return static_cast<int>(Stage::kFinal);
   return kStageCount;
 }
@@ -477,6 +478,7 @@ Status RunFinal(State& s, const ProgressFn& progress) {
   smooth::ImproveOptions o;
   o.iterations = s.options.smooth_iterations;
   o.repair_topology = s.options.topology_repair != 0;
+  o.elastic = s.options.global_untangle != 0;
   smooth::ImproveResult r = smooth::ImproveQuality(
       s.meshes[static_cast<int>(Stage::kMatched)], s.matched_constraints, s.surface,
       s.features, *s.bvh, o, StageSpan(progress, Stage::kFinal, 0, 1));

@@ -124,6 +124,16 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("contacts_before").Int(f.contacts_before);
   w.Key("contacts_after").Int(f.contacts_after);
   w.Key("contact_guard").Bool(f.contact_guard);
+  w.Key("elastic").BeginObject();
+  w.Key("kept").Bool(f.elastic_kept);
+  w.Key("region_hexes").Int(f.elastic_region_hexes);
+  w.Key("iterations").Int(f.elastic_iterations);
+  w.Key("folds_before").Int(f.elastic_folds_before);
+  w.Key("folds_after").Int(f.elastic_folds_after);
+  w.Key("components").Int(f.elastic_components);
+  w.Key("components_undone").Int(f.elastic_components_undone);
+  w.Key("pending").Int(f.elastic_pending);
+  w.EndObject();
   w.EndObject();
 }
 

@@ -16,6 +16,7 @@
 #include "core/geometry/vec3.h"
 #include "core/mesh/hex_topology.h"
 #include "core/quality/hex_quality.h"
+#include "core/smooth/elastic.h"
 #include "core/smooth/projection.h"
 #include "core/smooth/topology.h"
 
@@ -1570,6 +1571,160 @@ void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
 }
 
 /** The three phases on a prepared Work; false when cancelled. */
+/** Anchors of the elastic pass for the movable nodes (a CV node: its point; a CL node: the
+ *  line of its curve segment; an SF node: its patch's tangent plane); a surface node whose
+ *  patch gives no closest point is made immovable. */
+std::vector<Anchor> ElasticAnchors(Work& w, std::vector<uint8_t>* movable) {
+  std::vector<Anchor> anchors(w.kind.size());
+  for (uint32_t v = 0; v < w.kind.size(); ++v) {
+    if (!(*movable)[v]) continue;
+    const Vec3 x = NodePos(w, v);
+    Anchor& a = anchors[v];
+    a.p = x;
+    const uint8_t k = w.kind[v];
+    Vec3 foot, nrm;
+    if (k == static_cast<uint8_t>(NodeKind::kCorner)) {
+      a.kind = Anchor::kPoint;
+    } else if (k == static_cast<uint8_t>(NodeKind::kCurve)) {
+      a.kind = Anchor::kLine;
+      a.d = w.proj->Tangent(w.id[v], w.cpos[v]);
+    } else if (k == static_cast<uint8_t>(NodeKind::kSurface) || k == kAnySurface) {
+      const bool ok = k == kAnySurface ? w.proj->OnSurface(x, &foot, &nrm) : w.proj->OnPatch(w.id[v], x, &foot, &nrm);
+      if (!ok) (*movable)[v] = 0;
+      a.kind = Anchor::kPlane;
+      a.d = nrm;
+    }
+  }
+  return anchors;
+}
+
+/** Connected pieces of the movable nodes (joined through hexes): #N piece ids (UINT32_MAX
+ *  where not movable); returns their number. */
+uint32_t MovablePieces(const Work& w, const std::vector<uint8_t>& movable, std::vector<uint32_t>* comp) {
+  comp->assign(w.kind.size(), UINT32_MAX);
+  uint32_t pieces = 0;
+  std::vector<uint32_t> stack;
+  for (uint32_t s0 = 0; s0 < w.kind.size(); ++s0) {
+    if (!movable[s0] || (*comp)[s0] != UINT32_MAX) continue;
+    stack.assign(1, s0);
+    (*comp)[s0] = pieces;
+    while (!stack.empty()) {
+      const uint32_t v = stack.back();
+      stack.pop_back();
+      ForHexes(w, v, [&](uint32_t h) {
+        for (int i = 0; i < 8; ++i) {
+          const uint32_t u = w.m->hexes[8 * h + i];
+          if (movable[u] && (*comp)[u] == UINT32_MAX) (*comp)[u] = pieces, stack.push_back(u);
+        }
+      });
+    }
+    ++pieces;
+  }
+  return pieces;
+}
+
+/** Folded hexes (SJ <= kFoldSj) per piece (a hex counts for the piece of its first movable
+ *  node; all its movable nodes are in one piece). */
+std::vector<std::size_t> FoldsPerPiece(const Work& w, const std::vector<uint8_t>& movable,
+                                       const std::vector<uint32_t>& comp, uint32_t pieces) {
+  std::vector<std::size_t> c(pieces, 0);
+  for (uint32_t h = 0; h < w.sj.size(); ++h) {
+    if (w.sj[h] > kFoldSj) continue;
+    for (int i = 0; i < 8; ++i)
+      if (movable[w.m->hexes[8 * h + i]]) {
+        ++c[comp[w.m->hexes[8 * h + i]]];
+        break;
+      }
+  }
+  return c;
+}
+
+/** After the elastic pass: each constrained node it moved goes back onto the closest point
+ *  of its own constraint (a CV node onto its CV, anchors[v].p) where that keeps the staged
+ *  fit's rule (KeepsHexes with `floor`, clear of the other boundary quads); the others
+ *  become pending, with that point as their target. Returns the number pending. */
+std::size_t ReturnToConstraints(Work& w, const std::vector<uint8_t>& movable,
+                                const std::vector<Anchor>& anchors, double floor) {
+  const std::size_t n = w.kind.size();
+  if (w.pending.empty()) {
+    w.pending.assign(n, 0);
+    w.target.assign(3 * n, 0);
+    w.target_cpos.assign(n, CurvePos{});
+  }
+  const ContactScope guard(w);
+  std::size_t pending = 0;
+  for (uint32_t v = 0; v < n; ++v) {
+    if (!movable[v] || w.kind[v] == static_cast<uint8_t>(NodeKind::kFree)) continue;
+    const Vec3 x = NodePos(w, v);
+    Vec3 y = anchors[v].p;
+    CurvePos cp = w.cpos[v];
+    if (w.kind[v] != static_cast<uint8_t>(NodeKind::kCorner) && !NearestOnConstraint(w, v, x, &y, &cp)) continue;
+    if (Length(Sub(y, x)) > 1e3 * w.coincident_tol &&
+        (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, guard.grid(), v, y, kContactTol))) {
+      w.pending[v] = 1;
+      for (int a = 0; a < 3; ++a) w.target[3 * v + a] = y[a];
+      w.target_cpos[v] = cp;
+      ++pending;
+      continue;
+    }
+    for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
+    w.cpos[v] = cp;
+    Rerate(w, v);
+  }
+  return pending;
+}
+
+/** Global untangling (elastic.h, ImproveOptions::elastic), after the constrained nodes were
+ * snapped onto their targets: the nodes within o.elastic_rings hex rings of the elements at
+ * or below o.elastic_below move together, the boundary nodes among them held by anchors
+ * (ElasticAnchors), so they leave the STL a little where nothing else opens a fold. A piece
+ * of that region still folded afterwards is put back as it was; in the others the boundary
+ * nodes go back onto their constraints where they can, or wait for the staged fit
+ * (ReturnToConstraints). */
+void ElasticPass(Work& w, const ImproveOptions& o) {
+  const HexMesh& m = *w.m;
+  const std::size_t n = w.kind.size();
+  const double below = std::max(kFoldSj, o.elastic_below);
+  std::vector<uint8_t> seed(n, 0);
+  bool any = false;
+  for (uint32_t h = 0; h < w.sj.size(); ++h) {
+    if (w.sj[h] > below) continue;
+    any = true;
+    for (int i = 0; i < 8; ++i) seed[m.hexes[8 * h + i]] = 1;
+  }
+  if (!any) return;
+  std::vector<uint8_t> movable = WithinRings(w, seed, o.elastic_rings);
+  for (uint32_t v = 0; v < n; ++v) movable[v] = movable[v] && !Frozen(w, v) && !Pending(w, v);
+  const std::vector<Anchor> anchors = ElasticAnchors(w, &movable);
+  const ElasticResult r = UntangleElastic(w.pos, m.hexes, movable, anchors, ElasticOptions{});
+  ImproveStats& st = *w.stats;
+  st.elastic_region_hexes = r.region_hexes;
+  st.elastic_iterations = r.iterations;
+  std::vector<uint32_t> comp;
+  const uint32_t pieces = MovablePieces(w, movable, &comp);
+  const std::vector<std::size_t> before = FoldsPerPiece(w, movable, comp, pieces);
+  const std::vector<double> keep = w.pos;
+  w.pos = r.positions;
+  RateAll(w);
+  const std::vector<std::size_t> after = FoldsPerPiece(w, movable, comp, pieces);
+  st.elastic_components = pieces;
+  std::vector<uint8_t> undone(pieces, 0);
+  for (uint32_t k = 0; k < pieces; ++k) {
+    undone[k] = after[k] > 0;
+    st.elastic_folds_before += before[k];
+    st.elastic_folds_after += undone[k] ? before[k] : 0;
+    st.elastic_components_undone += undone[k];
+  }
+  for (uint32_t v = 0; v < n; ++v) {
+    if (!movable[v] || !undone[comp[v]]) continue;
+    movable[v] = 0;
+    for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = keep[3 * v + a];
+  }
+  RateAll(w);
+  st.elastic_kept = st.elastic_components_undone < pieces;
+  if (st.elastic_kept) st.elastic_pending = ReturnToConstraints(w, movable, anchors, o.fit_floor);
+}
+
 bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   // Two sheets of the boundary on each other (the matching sent both onto one stretch of
   // the STL): pulled back, then fitted with the contact guard.
@@ -1682,6 +1837,7 @@ ImproveResult ImproveOnce(const HexMesh& m, const mesh::NodeConstraints& c, cons
     r.stats.min_sj_before = w.sj.empty() ? 0 : *std::min_element(w.sj.begin(), w.sj.end());
     SnapConstrained(w, s, f, o.release_sin, o.resume);
     RateAll(w);
+    if (o.elastic && !o.resume) ElasticPass(w, o);
     if (!RunPhases(w, o, progress)) {
       r.status = Status::kCancelled;
       r.message = "cancelled";

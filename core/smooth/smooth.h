@@ -1,5 +1,10 @@
 // The quality stage (Zhang & Huang section 2.5): improves a boundary-matched hex mesh by
-// moving nodes under their constraints (mesh::NodeConstraints), in four phases:
+// moving nodes under their constraints (mesh::NodeConstraints), in five phases:
+//  0. global untangling (elastic.h, ImproveOptions::elastic): the nodes around the folded
+//     and degenerate elements move together under a barrier energy, boundary nodes held
+//     near their targets by anchors; a piece of that region still folded afterwards is put
+//     back, and the boundary nodes it moved return onto their constraints where the staged
+//     fit's rule allows (else they are pending for the fit);
 //  1. untangling, at the nodes around inverted elements: three directions in turn
 //     (descent on Knupp's sum_k max(0, beta - alpha_k) over the corner and centre Jacobian
 //     determinants, ascent on the worst scaled Jacobian, the neighbours' mean), a move
@@ -103,6 +108,15 @@ struct ImproveOptions {
   /// and, when inverted or degenerate elements remain, the whole stage again with this set,
   /// keeping the better result (stats.fit_first).
   bool fit_first = false;
+  /// Global untangling (core/smooth/elastic.h) right after the constrained nodes are
+  /// snapped onto their targets: the nodes within elastic_rings hex rings of the elements at
+  /// or below elastic_below move together under a barrier energy, the boundary nodes held
+  /// by anchors on their CV, curve line or patch plane; kept if fewer elements are folded.
+  /// The boundary nodes it moved go back onto their constraint where the staged fit's rule
+  /// allows, else stay pending for the fit. Not with `resume`.
+  bool elastic = true;
+  int elastic_rings = 3;
+  double elastic_below = 0.05;
   /// The contact guard (ImproveStats::contacts_before): pull back boundary nodes lying on
   /// other boundary quads and keep every boundary move clear of them. ImproveQuality runs
   /// the stage again without it when elements stay inverted, keeping the result with fewer.
@@ -150,6 +164,15 @@ struct ImproveStats {
   /// at the end.
   std::size_t contacts_before = 0, contacts_after = 0;
   bool contact_guard = true;  ///< false: the result is the rerun without the guard
+  /// Global untangling (ImproveOptions::elastic): hexes in its region, L-BFGS iterations,
+  /// folded hexes (SJ <= 0.001) touching its nodes before and after, whether it was kept,
+  /// and the boundary nodes it left pending for the staged fit.
+  std::size_t elastic_region_hexes = 0;
+  int elastic_iterations = 0;
+  std::size_t elastic_folds_before = 0, elastic_folds_after = 0, elastic_pending = 0;
+  /// Connected pieces of its region, and those undone (still folded after it).
+  std::size_t elastic_components = 0, elastic_components_undone = 0;
+  bool elastic_kept = false;
 };
 
 struct ImproveResult {

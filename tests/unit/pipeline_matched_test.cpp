@@ -484,6 +484,29 @@ TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndTheInsertionIsNot
   const std::size_t at = report.find(key);
   ASSERT_NE(at, std::string::npos);
   EXPECT_GT(std::atoi(report.c_str() + at + key.size()), 0) << "no three-on-curve hex: this test shows nothing";
+
+  // The global untangling (on by default) was kept and opened folds; with --global-untangle 0
+  // (only the quality stage runs again) more boundary nodes stay off the STL (measured on
+  // dragknob: 117 against 230).
+  EXPECT_NE(report.find("\"elastic\":{\"kept\":true"), std::string::npos);
+  auto number = [](const std::string& r, const std::string& k) {
+    const std::size_t i = r.find("\"" + k + "\":");
+    return i == std::string::npos ? -1.0 : std::atof(r.c_str() + i + k.size() + 3);
+  };
+  EXPECT_LT(number(report, "folds_after"), number(report, "folds_before"));
+  const double off = number(report, "off_target_nodes");
+  MeshOptions o;
+  o.experimental_stages = 1;
+  o.global_untangle = 0;
+  std::string error;
+  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
+  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  const std::string local = p.ReportJson();
+  EXPECT_NE(local.find("\"elastic\":{\"kept\":false"), std::string::npos);
+  const double off_local = number(local, "off_target_nodes");
+  std::printf("dragknob: off-target nodes %.0f with the global untangling, %.0f without\n", off, off_local);
+  EXPECT_LT(off, off_local);
+  EXPECT_EQ(quality::Summarize(p.MeshOf(Stage::kFinal), nullptr).inverted, 0u);
 }
 
 }  // namespace

@@ -195,16 +195,27 @@ TEST(Smooth, UntanglesAPerturbedBlock) {
   b.mesh.positions[3 * fold] += 1.5 / n;
   ASSERT_GT(Inverted(b.mesh), 0u);
   const double before = quality::Summarize(b.mesh, nullptr).min_scaled_jacobian;
-  const ImproveResult r = Improve(b, md);
-  ASSERT_EQ(r.status, Status::kOk) << r.message;
-  EXPECT_GT(r.stats.inverted_before, 0u);
-  EXPECT_EQ(r.stats.inverted_after, 0u);
-  EXPECT_EQ(Inverted(r.mesh), 0u);
-  const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
-  EXPECT_GT(q.min_scaled_jacobian, 0.3);
-  EXPECT_GT(q.min_scaled_jacobian, before);
-  EXPECT_GT(r.stats.untangle_moves, 0u);
-  ExpectConstraintsHonoured(r, md);
+  // Node by node (without the global untangling) and with it first: both untangle.
+  for (bool elastic : {false, true}) {
+    ImproveOptions o;
+    o.elastic = elastic;
+    const ImproveResult r = Improve(b, md, o);
+    ASSERT_EQ(r.status, Status::kOk) << r.message;
+    EXPECT_GT(r.stats.inverted_before, 0u);
+    EXPECT_EQ(r.stats.inverted_after, 0u);
+    EXPECT_EQ(Inverted(r.mesh), 0u);
+    const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
+    EXPECT_GT(q.min_scaled_jacobian, 0.3) << elastic;
+    EXPECT_GT(q.min_scaled_jacobian, before);
+    if (!elastic) {
+      EXPECT_GT(r.stats.untangle_moves, 0u);
+    } else {
+      EXPECT_TRUE(r.stats.elastic_kept);
+      EXPECT_GT(r.stats.elastic_folds_before, 0u);
+      EXPECT_EQ(r.stats.elastic_folds_after, 0u);
+    }
+    ExpectConstraintsHonoured(r, md);
+  }
 }
 
 TEST(Smooth, QualityNeverDropsAndRises) {
@@ -783,6 +794,7 @@ TEST(Smooth, StagedFitLeavesNoInvertedElementAndCountsTheNodesOffTheSurface) {
   ASSERT_GT(fb.moved, 3u);
   ImproveOptions o;
   o.untangle_sweeps = 0;  // the fit alone
+  o.elastic = false;
   o.repair_topology = false;
   auto run = [&](const ImproveOptions& opt) {
     return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, opt, nullptr);
@@ -823,6 +835,7 @@ template <class Tune>
 ImproveResult FitOnly(const FoldedBox& fb, Tune&& tune) {
   ImproveOptions o;
   o.untangle_sweeps = 0;
+  o.elastic = false;  // the staged fit alone (the global untangling would undo the folds)
   o.repair_topology = false;
   tune(o);
   return ImproveQuality(fb.mesh, fb.constraints, fb.md.surface, fb.md.features, *fb.md.bvh, o, nullptr);
@@ -955,6 +968,7 @@ TEST(Smooth, RetractingBelowTheFloorLiftsThePoorElementsToIt) {
   const FoldedBox fb = MakeLiftedBox(0.3);
   auto run = [&](double below) {
     ImproveOptions o;
+    o.elastic = false;  // the retraction is what is tested
     o.repair_topology = false;
     o.iterations = 0;
     o.laplacian_sweeps = 0;
@@ -987,6 +1001,7 @@ TEST(Smooth, ResumingFromAResultKeepsItsOffSurfaceNodesWhereTheFitLeftThem) {
   auto rerun = [&](bool resume) {
     ImproveOptions o;
     o.untangle_sweeps = 0;
+    o.elastic = false;
     o.repair_topology = false;
     o.fit_nearest = false;
     o.resume = resume;
