@@ -42,7 +42,7 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
       a.experimental_stages != b.experimental_stages)
     return static_cast<int>(Stage::kCore);
   if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair ||
-      a.global_untangle != b.global_untangle)
+      a.global_untangle != b.global_untangle || a.fit_floor != b.fit_floor)
     return static_cast<int>(Stage::kFinal);
   return kStageCount;
 }
@@ -479,6 +479,10 @@ Status RunFinal(State& s, const ProgressFn& progress) {
   o.iterations = s.options.smooth_iterations;
   o.repair_topology = s.options.topology_repair != 0;
   o.elastic = s.options.global_untangle != 0;
+  o.fit_floor = s.options.fit_floor;
+  // Elements below the floor get their outer nodes pulled back and refitted too (not only
+  // those at or below 0.05), so a higher floor lifts them to it.
+  o.retract_below = std::max(o.retract_below, o.fit_floor);
   smooth::ImproveResult r = smooth::ImproveQuality(
       s.meshes[static_cast<int>(Stage::kMatched)], s.matched_constraints, s.surface,
       s.features, *s.bvh, o, StageSpan(progress, Stage::kFinal, 0, 1));

@@ -77,9 +77,11 @@ struct ImproveOptions {
   /// warning fit_incomplete): a valid mesh comes before an exact fit.
   bool staged_fit = true;
   double fit_depth = 0.1;
-  /// 0.05, not 0.2: on fandisk, dragknob and joint the lower floor left 209 / 396 / 418
-  /// nodes off the STL instead of 360 / 733 / 598, with the same minimum scaled Jacobian
-  /// (the figures of every public model are in the issue notes).
+  /// The pipeline's --fit-floor (0.05 by default), which also sets retract_below to at
+  /// least this. Before the global untangling (elastic) a floor of 0.2 left about twice as
+  /// many nodes off the STL with the same minimum scaled Jacobian; with it, the minimum
+  /// follows the floor (fandisk 0.050 / 0.200 / 0.300 at 0.05 / 0.2 / 0.3, its boundary
+  /// 0.20 / 0.41 / 0.60 % of the diagonal from the STL; README "Quality stage").
   double fit_floor = 0.05;
   int fit_rounds = 30;
   /// A pending node that cannot move towards its target tries the closest point of its own

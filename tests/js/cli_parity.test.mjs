@@ -100,8 +100,8 @@ test('WASM and native CLI agree on every public model', async (t) => {
 });
 
 // The experimental matched and final stages (--experimental-stages 1) on blobby, where the
-// quality stage runs the staged fit (nodes pulled back off the STL and brought back): same
-// report, byte-identical final mesh, no inverted element.
+// quality stage runs the global untangling (kept) and then the staged fit for the boundary
+// nodes it left off the STL: same report, byte-identical final mesh, no inverted element.
 test('WASM and native CLI agree on the experimental matched and final stages', async () => {
   checkBuilds();
   const dir = tempDir('hexmesh-experimental-');
@@ -112,7 +112,8 @@ test('WASM and native CLI agree on the experimental matched and final stages', a
   const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
   const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
   assert.equal(rn.output_stage, 'final');
-  assert.ok(rn.final && rn.final.fit_retracted > 0, 'the staged fit ran');
+  assert.ok(rn.final && rn.final.elastic.kept, 'the global untangling was kept');
+  assert.ok(rn.final.fit_moves > 0, 'the staged fit moved nodes');
   assert.equal(rn.quality.inverted, 0);
   assert.ok(rn.warnings.some((w) => w.code === 'experimental_stages'));
   assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);

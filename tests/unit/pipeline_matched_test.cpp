@@ -454,6 +454,28 @@ TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
   EXPECT_NE(q0.LastMessage().find("--core-margin"), std::string::npos) << q0.LastMessage();
 }
 
+// --fit-floor reaches the quality stage (its effect is tested there, on a folded box: see
+// smooth_test.cpp; on fandisk 0.2 instead of 0.05 raised the minimum scaled Jacobian 0.050
+// -> 0.200 at a boundary 0.20 -> 0.41 % of the diagonal from the STL, judge at 20,000
+// samples), and a floor above 0.5 is an option error.
+TEST(PipelineMatched, FitFloorIsPassedOnAndBounded) {
+  const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
+  MeshOptions o;
+  o.experimental_stages = 1;
+  o.max_level = 1;
+  o.fit_floor = 0.3;
+  Pipeline p;
+  std::string error;
+  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
+  ASSERT_EQ(p.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  EXPECT_NE(p.ReportJson().find("\"fit-floor\":0.3"), std::string::npos);
+  EXPECT_EQ(quality::Summarize(p.MeshOf(Stage::kFinal), nullptr).inverted, 0u);
+  o.fit_floor = 0.9;
+  Pipeline q;
+  EXPECT_NE(q.SetOptions(o, &error), Status::kOk) << "a floor above 0.5 is accepted";
+}
+
 // Also on u_block (one final run for both), with --topology-repair 1: the insertion at
 // three-on-curve faces is tried and smoothed again from the result. That rerun once ended
 // with 156 inverted elements (the fit took the split's side hexes for buffer hexes, and
