@@ -1547,8 +1547,10 @@ void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
                            std::to_string(st.off_target_nodes) +
                                " boundary nodes are off the STL: of the " +
                                std::to_string(st.fit_retracted) +
-                               " pulled back to undo folded elements, they could not reach it "
-                               "again without an element around them dropping below scaled "
+                               " pulled back to undo folded elements and the " +
+                               std::to_string(st.elastic_pending) +
+                               " the global untangling left off it, they could not reach it "
+                               "without an element around them dropping below scaled "
                                "Jacobian " + std::to_string(o.fit_floor) +
                                " (or below its own lower value); the largest gap is " + std::to_string(st.max_off_target) + " (" +
                                std::to_string(st.max_off_target_rel) + " of the local edge length)"});
