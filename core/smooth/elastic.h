@@ -12,7 +12,7 @@
 //    similarity of the cube's corner; the second keeps the volume near s^3. (PROT-C raises
 //    the first to the power 1, over chi^(2/3); the 3/2 form here needs only sqrt, so the
 //    same bits come out in WebAssembly as natively.)
-//  - eps follows PROT-C's schedule: sigma = max(1 - E / E_prev, 0.1),
+//  - eps follows PROT-C's schedule: sigma = max(1 - E / E_prev, sigma_floor) (PROT-C: 0.1),
 //    mu = (1 - sigma) chi(eps, D_min), eps = 2 sqrt(mu (mu - D_min)) while D_min < mu, else
 //    1e-10 (the barrier proper); each eps step is an L-BFGS minimisation.
 //  - anchored nodes (boundary nodes: plane, line or point) add w (dist / s_v)^2, with the

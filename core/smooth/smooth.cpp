@@ -1572,7 +1572,6 @@ void AddWarnings(const ImproveOptions& o, ImproveResult* r) {
                                                   " elements are still inverted after untangling"});
 }
 
-/** The three phases on a prepared Work; false when cancelled. */
 /** Anchors of the elastic pass for the movable nodes (a CV node: its point; a CL node: the
  *  line of its curve segment; an SF node: its patch's tangent plane); a surface node whose
  *  patch gives no closest point is made immovable. */
@@ -1727,6 +1726,7 @@ void ElasticPass(Work& w, const ImproveOptions& o) {
   if (st.elastic_kept) st.elastic_pending = ReturnToConstraints(w, movable, anchors, o.fit_floor);
 }
 
+/** The three phases on a prepared Work; false when cancelled. */
 bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   // Two sheets of the boundary on each other (the matching sent both onto one stretch of
   // the STL): pulled back, then fitted with the contact guard.

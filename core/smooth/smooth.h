@@ -113,9 +113,11 @@ struct ImproveOptions {
   /// Global untangling (core/smooth/elastic.h) right after the constrained nodes are
   /// snapped onto their targets: the nodes within elastic_rings hex rings of the elements at
   /// or below elastic_below move together under a barrier energy, the boundary nodes held
-  /// by anchors on their CV, curve line or patch plane; kept if fewer elements are folded.
-  /// The boundary nodes it moved go back onto their constraint where the staged fit's rule
-  /// allows, else stay pending for the fit. Not with `resume`.
+  /// by anchors on their CV, curve line or patch plane; a connected piece of that region
+  /// still folded afterwards is put back as it was. The boundary nodes it moved go back onto
+  /// their constraint where the staged fit's rule allows, else stay pending for the fit.
+  /// Not with `resume`. (It does not check for a cancel; on fandisk it took about 4 % of
+  /// the whole run, 0.4 s, by perf record.)
   bool elastic = true;
   int elastic_rings = 3;
   double elastic_below = 0.05;
