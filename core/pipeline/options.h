@@ -28,8 +28,9 @@ struct MeshOptions {
   /// elastic, core/smooth/elastic.h) before the node-by-node phases; 0 skips it.
   int global_untangle = 1;
   /// quality stage: the staged fit's floor (smooth::ImproveOptions::fit_floor): boundary
-  /// nodes go onto the STL only as far as every element keeps this scaled Jacobian.
-  double fit_floor = 0.05;
+  /// nodes go onto the STL only as far as every element keeps this scaled Jacobian. 0.1:
+  /// on the 19 public models as many meet each target as at 0.05 (README "Quality stage").
+  double fit_floor = 0.1;
   double core_margin = 0.3;         ///< core stage: cells nearer the surface than this x their size go
   /// core stage, before matching: 1 also tries 2/3 and 1/2 of core_margin and keeps the one
   /// whose buffer layer has the fewest folded hexes, if at least 20 % fewer than

@@ -77,8 +77,9 @@ struct ImproveOptions {
   /// warning fit_incomplete): a valid mesh comes before an exact fit.
   bool staged_fit = true;
   double fit_depth = 0.1;
-  /// The pipeline's --fit-floor (0.05 by default), which also sets retract_below to at
-  /// least this. Before the global untangling (elastic) a floor of 0.2 left about twice as
+  /// The pipeline sets it from --fit-floor (0.1 by default there since 2026-12-22: the same
+  /// number of public models meet each target as at 0.05, with a minimum of 0.1), and
+  /// retract_below to at least it; this library default stays 0.05 (the tests are built on it). Before the global untangling (elastic) a floor of 0.2 left about twice as
   /// many nodes off the STL with the same minimum scaled Jacobian; with it, the minimum
   /// follows the floor (fandisk 0.050 / 0.200 / 0.300 at 0.05 / 0.2 / 0.3, its boundary
   /// 0.20 / 0.41 / 0.60 % of the diagonal from the STL; README "Quality stage").

@@ -405,9 +405,11 @@ std::vector<uint8_t> BoxStl(const std::array<float, 3>& lo, const std::array<flo
   const int f[12][3] = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
                         {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
   std::vector<uint8_t> b(80, 0);
+  // Byte by byte: GCC 12 took a range insert here for a write past the 80-byte header
+  // (-Warray-bounds, a false positive).
   auto put = [&b](const void* p, std::size_t n) {
     const uint8_t* c = static_cast<const uint8_t*>(p);
-    b.insert(b.end(), c, c + n);
+    for (std::size_t i = 0; i < n; ++i) b.push_back(c[i]);
   };
   const uint32_t count = 12;
   put(&count, 4);
@@ -509,7 +511,7 @@ TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndTheInsertionIsNot
 
   // The global untangling (on by default) was kept and opened folds; with --global-untangle 0
   // (only the quality stage runs again) more boundary nodes stay off the STL (measured on
-  // dragknob: 117 against 230).
+  // dragknob: 132 against 291 at the default --fit-floor 0.1).
   EXPECT_NE(report.find("\"elastic\":{\"kept\":true"), std::string::npos);
   auto number = [](const std::string& r, const std::string& k) {
     const std::size_t i = r.find("\"" + k + "\":");
