@@ -3,6 +3,7 @@
 // corners, with the outer two layers of nodes perturbed (as boundary matching leaves
 // them) and a few folded elements. Prints the time, the moves and the quality before and
 // after. Usage: hexmesh_bench_smooth [n=100] [iterations=20] [laplacian sweeps=5]
+// [global untangling=1]
 // (n=100: 1M hexes)
 #include <chrono>
 #include <cmath>
@@ -59,6 +60,7 @@ int main(int argc, char** argv) {
   const int n = argc > 1 ? std::atoi(argv[1]) : 100;
   const int iterations = argc > 2 ? std::atoi(argv[2]) : 20;
   const int laplacian = argc > 3 ? std::atoi(argv[3]) : 5;
+  const bool elastic = argc > 4 ? std::atoi(argv[4]) != 0 : true;  // the global untangling
   hex::Surface s = hex::testing::Box({0, 0, 0}, {1, 1, 1});
   hex::testing::FinishSurface(&s);
   const hex::features::Features f = hex::features::IdentifyFeatures(s, {});
@@ -108,6 +110,7 @@ int main(int argc, char** argv) {
   hex::smooth::ImproveOptions o;
   o.iterations = iterations;
   o.laplacian_sweeps = laplacian;
+  o.elastic = elastic;
   const auto t0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
   const hex::smooth::ImproveResult r = hex::smooth::ImproveQuality(m, c, s, f, bvh, o, nullptr);
