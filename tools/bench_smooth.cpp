@@ -131,6 +131,9 @@ int main(int argc, char** argv) {
   const unsigned char* bytes = reinterpret_cast<const unsigned char*>(r.mesh.positions.data());
   for (std::size_t i = 0; i < r.mesh.positions.size() * sizeof(double); ++i)
     hash = (hash ^ bytes[i]) * 1099511628211ull;
+  std::printf("global untangling: %s, %zu hexes in its region, %d iterations, %zu folded hexes before, %zu after\n",
+              r.stats.elastic_kept ? "kept" : "not kept", r.stats.elastic_region_hexes,
+              r.stats.elastic_iterations, r.stats.elastic_folds_before, r.stats.elastic_folds_after);
   std::printf("positions hash %016llx\n", static_cast<unsigned long long>(hash));
   return r.status == hex::Status::kOk ? 0 : 1;
 }
