@@ -32,6 +32,7 @@ struct Region {
   std::vector<uint32_t> node;    ///< per variable: node id
   std::vector<double> vsize;     ///< per variable: mean size of its active hexes
   std::vector<Anchor> anchor;    ///< per variable
+  double mean_size = 0;          ///< mean of vsize: the scale of a first step
   double theta = 1e-3, weight = 100, slide = 1e-3;
 };
 
@@ -74,6 +75,8 @@ bool BuildRegion(const std::vector<double>& pos, const std::vector<uint32_t>& he
     r->vsize.push_back(vsum[v] / vcount[v]);
     r->anchor.push_back(anchors.empty() ? Anchor{} : anchors[v]);
   }
+  for (double sz : r->vsize) r->mean_size += sz;
+  if (!r->node.empty()) r->mean_size /= static_cast<double>(r->node.size());
   return !r->node.empty();
 }
 
@@ -152,10 +155,11 @@ double Energy(const Region& r, const std::vector<double>& x, double eps, std::ve
       // d/dcol_j: (1-th) [q col_j / chi - a dchi cof_j / chi^2] + th [2 det / chi - (det^2+1) dchi / chi^2] cof_j
       const double c_col = (1 - th) * q / chi;
       const double c_cof = -(1 - th) * a * dchi / (chi * chi) + th * (2 * det / chi - (det * det + 1) * dchi / (chi * chi));
+      const int32_t vc = r.var[c[i]];
       for (int j = 0; j < 3; ++j) {
         V3 gj;
         for (int t = 0; t < 3; ++t) gj[t] = (c_col * col[j][t] + c_cof * cof[j][t]) * inv_s;
-        const int32_t vn = r.var[c[nb[j]]], vc = r.var[c[i]];
+        const int32_t vn = r.var[c[nb[j]]];
         for (int t = 0; t < 3; ++t) {
           if (vn >= 0) (*g)[3 * vn + t] += gj[t];
           if (vc >= 0) (*g)[3 * vc + t] -= gj[t];
@@ -176,6 +180,17 @@ double DotN(const std::vector<double>& a, const std::vector<double>& b) {
   return s;
 }
 
+/** d = -g scaled so that its largest entry is 5 % of a mean cell (a first or restarted
+ *  step); false when g is 0. */
+bool SteepestStep(const std::vector<double>& g, double mean_size, std::vector<double>* d) {
+  double gmax = 0;
+  for (double v : g) gmax = std::max(gmax, std::fabs(v));
+  if (!(gmax > 0)) return false;
+  const double scale = 0.05 * mean_size / gmax;
+  for (std::size_t i = 0; i < g.size(); ++i) (*d)[i] = -g[i] * scale;
+  return true;
+}
+
 /** L-BFGS on the energy at fixed eps from x (updated in place), at most `iters` iterations
  *  with a backtracking (Armijo) line search. Returns the iterations run. */
 int Minimise(const Region& r, double eps, int iters, std::vector<double>* x) {
@@ -184,9 +199,6 @@ int Minimise(const Region& r, double eps, int iters, std::vector<double>* x) {
   std::vector<std::vector<double>> s_hist, y_hist;
   std::vector<double> rho_hist;
   double e = Energy(r, *x, eps, &g);
-  double mean_size = 0;
-  for (double s : r.vsize) mean_size += s;
-  mean_size /= static_cast<double>(r.vsize.size());
   int it = 0;
   for (; it < iters; ++it) {
     // Two-loop recursion.
@@ -200,11 +212,8 @@ int Minimise(const Region& r, double eps, int iters, std::vector<double>* x) {
     if (m > 0) {
       const double gamma = DotN(s_hist[m - 1], y_hist[m - 1]) / DotN(y_hist[m - 1], y_hist[m - 1]);
       for (double& v : d) v *= gamma;
-    } else {
-      double gmax = 0;
-      for (double v : g) gmax = std::max(gmax, std::fabs(v));
-      if (!(gmax > 0)) break;
-      for (double& v : d) v *= 0.05 * mean_size / gmax;  // first step: at most 5 % of a cell
+    } else if (!SteepestStep(g, r.mean_size, &d)) {  // the first step
+      break;
     }
     for (int k = 0; k < m; ++k) {
       const double b = rho_hist[k] * DotN(y_hist[k], d);
@@ -213,10 +222,7 @@ int Minimise(const Region& r, double eps, int iters, std::vector<double>* x) {
     double slope = DotN(g, d);
     if (!(slope < 0)) {  // not a descent direction: restart from the gradient
       s_hist.clear(), y_hist.clear(), rho_hist.clear();
-      double gmax = 0;
-      for (double v : g) gmax = std::max(gmax, std::fabs(v));
-      if (!(gmax > 0)) break;
-      for (std::size_t i = 0; i < n; ++i) d[i] = -g[i] * 0.05 * mean_size / gmax;
+      if (!SteepestStep(g, r.mean_size, &d)) break;
       slope = DotN(g, d);
     }
     double t = 1, e_new = kInf;

@@ -932,6 +932,22 @@ std::vector<uint32_t> ContactNodes(const Work& w) {
 /** True for a node the staged fit has not yet put on its target. */
 bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
 
+/** Allocates the staged fit's pending state (none pending) unless it already is. */
+void EnsurePending(Work& w) {
+  if (!w.pending.empty()) return;
+  const std::size_t n = w.kind.size();
+  w.pending.assign(n, 0);
+  w.target.assign(3 * n, 0);
+  w.target_cpos.assign(n, CurvePos{});
+}
+
+/** Makes v pending for the staged fit, with target t (curve position cp). */
+void MarkPending(Work& w, uint32_t v, const Vec3& t, const CurvePos& cp) {
+  w.pending[v] = 1;
+  for (int a = 0; a < 3; ++a) w.target[3 * v + a] = t[a];
+  w.target_cpos[v] = cp;
+}
+
 /** A buffer hex as matching built it: corners 0-3 free (the core quad), 4-7 over them (on
  * the STL when constrained). The hexes a topological repair added keep the origin but not
  * always this layout: SplitThreeOnCurve's side hexes stand across the layer, with
@@ -966,11 +982,7 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
       if (w.kind[o] != static_cast<uint8_t>(NodeKind::kFree) && !Frozen(w, o)) inner[o] = m.hexes[8 * h + k];
     }
   }
-  if (w.pending.empty()) {  // a second call (after untangling) keeps what the first pulled back
-    w.pending.assign(n, 0);
-    w.target.assign(3 * n, 0);
-    w.target_cpos.assign(n, CurvePos{});
-  }
+  EnsurePending(w);  // a second call (after untangling) keeps what the first pulled back
   std::size_t retracted = 0;
   std::vector<uint32_t> todo;
   for (int pass = 0; pass < 64; ++pass) {
@@ -1021,9 +1033,7 @@ std::size_t RetractFolded(Work& w, double depth, const std::vector<uint32_t>& fo
         if (cmin > best_cos) best_cos = cmin, best = Scale(d, 1.0 / l);
       }
       if (!(best_cos > -kInf)) continue;
-      for (int a = 0; a < 3; ++a) w.target[3 * u + a] = w.pos[3 * u + a];
-      w.target_cpos[u] = w.cpos[u];
-      w.pending[u] = 1;
+      MarkPending(w, u, NodePos(w, u), w.cpos[u]);
       ++retracted;
       const Vec3 x = Add(NodePos(w, inner[u]), Scale(best, depth * edge_sum / edges));
       for (int a = 0; a < 3; ++a) w.pos[3 * u + a] = x[a];
@@ -1382,11 +1392,7 @@ bool ValidConstraints(const HexMesh& m, const mesh::NodeConstraints& c,
 void SnapConstrained(Work& w, const Surface& s, const features::Features& f, double release_sin,
                      bool resume) {
   std::vector<uint8_t> curve_released(f.CurveCount(), 0);
-  if (resume) {
-    w.pending.assign(w.kind.size(), 0);
-    w.target.assign(3 * w.kind.size(), 0);
-    w.target_cpos.assign(w.kind.size(), CurvePos{});
-  }
+  if (resume) EnsurePending(w);
   for (uint32_t v = 0; v < w.kind.size(); ++v) {
     const Vec3 x = NodePos(w, v);
     Vec3 y = x, n;
@@ -1408,15 +1414,23 @@ void SnapConstrained(Work& w, const Surface& s, const features::Features& f, dou
       if (!w.proj->OnPatch(w.id[v], x, &y, &n)) y = x;
     }
     if (resume && Length(Sub(y, x)) > 1e3 * w.coincident_tol) {
-      w.pending[v] = 1;
-      for (int a = 0; a < 3; ++a) w.target[3 * v + a] = y[a];
-      w.target_cpos[v] = w.cpos[v];
+      MarkPending(w, v, y, w.cpos[v]);
       continue;
     }
     if (Frozen(w, v)) continue;  // ImproveOptions::movable: kept where it is
     if (y != x) ++w.stats->projected_nodes;
     for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = y[a];
   }
+}
+
+/** Rates again every hex with a node marked in `nodes` (#N), once each. */
+void RateHexesOf(Work& w, const std::vector<uint8_t>& nodes) {
+  for (uint32_t h = 0; h < w.sj.size(); ++h)
+    for (int i = 0; i < 8; ++i)
+      if (nodes[w.m->hexes[8 * h + i]]) {
+        RateInto(w, h);
+        break;
+      }
 }
 
 /** Scaled Jacobian and condition of every hex. */
@@ -1647,11 +1661,7 @@ std::vector<std::size_t> FoldsPerPiece(const Work& w, const std::vector<uint8_t>
 std::size_t ReturnToConstraints(Work& w, const std::vector<uint8_t>& movable,
                                 const std::vector<Anchor>& anchors, double floor) {
   const std::size_t n = w.kind.size();
-  if (w.pending.empty()) {
-    w.pending.assign(n, 0);
-    w.target.assign(3 * n, 0);
-    w.target_cpos.assign(n, CurvePos{});
-  }
+  EnsurePending(w);
   const ContactScope guard(w);
   std::size_t pending = 0;
   for (uint32_t v = 0; v < n; ++v) {
@@ -1662,9 +1672,7 @@ std::size_t ReturnToConstraints(Work& w, const std::vector<uint8_t>& movable,
     if (w.kind[v] != static_cast<uint8_t>(NodeKind::kCorner) && !NearestOnConstraint(w, v, x, &y, &cp)) continue;
     if (Length(Sub(y, x)) > 1e3 * w.coincident_tol &&
         (!KeepsHexes(w, v, y, kFoldSj, floor, false) || Touches(w, guard.grid(), v, y, kContactTol))) {
-      w.pending[v] = 1;
-      for (int a = 0; a < 3; ++a) w.target[3 * v + a] = y[a];
-      w.target_cpos[v] = cp;
+      MarkPending(w, v, y, cp);
       ++pending;
       continue;
     }
@@ -1706,7 +1714,7 @@ void ElasticPass(Work& w, const ImproveOptions& o) {
   const std::vector<std::size_t> before = FoldsPerPiece(w, movable, comp, pieces);
   const std::vector<double> keep = w.pos;
   w.pos = r.positions;
-  RateAll(w);
+  RateHexesOf(w, movable);  // only the region's hexes moved
   const std::vector<std::size_t> after = FoldsPerPiece(w, movable, comp, pieces);
   st.elastic_components = pieces;
   std::vector<uint8_t> undone(pieces, 0);
@@ -1716,12 +1724,14 @@ void ElasticPass(Work& w, const ImproveOptions& o) {
     st.elastic_folds_after += undone[k] ? before[k] : 0;
     st.elastic_components_undone += undone[k];
   }
+  std::vector<uint8_t> restored(n, 0);
   for (uint32_t v = 0; v < n; ++v) {
     if (!movable[v] || !undone[comp[v]]) continue;
     movable[v] = 0;
+    restored[v] = 1;
     for (int a = 0; a < 3; ++a) w.pos[3 * v + a] = keep[3 * v + a];
   }
-  RateAll(w);
+  RateHexesOf(w, restored);
   st.elastic_kept = st.elastic_components_undone < pieces;
   if (st.elastic_kept) st.elastic_pending = ReturnToConstraints(w, movable, anchors, o.fit_floor);
 }

@@ -423,20 +423,26 @@ std::vector<uint8_t> BoxStl(const std::array<float, 3>& lo, const std::array<flo
   return b;
 }
 
+/** Runs the plate 1 x 1 x 0.1 (BoxStl) to the final stage with options o at --max-level 1
+ *  and the experimental stages; returns RunTo's status. */
+Status RunPlate(MeshOptions o, Pipeline* p) {
+  const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
+  o.experimental_stages = 1;
+  o.max_level = 1;
+  std::string error;
+  EXPECT_EQ(p->SetOptions(o, &error), Status::kOk) << error;
+  EXPECT_EQ(p->Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << p->LastMessage();
+  return p->RunTo(Stage::kFinal);
+}
+
 // A plate 2.4 level-1 cells thick (1 x 1 x 0.1 at --max-level 1): at the 0.3 margin no core
 // cell is left, and the run used to stop with "no grid cell lies inside the solid" (though
 // cells were inside: the margin removed them all; that message now says so). The
 // margin search then takes the smaller margin that folds fewest, and says so.
 TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
-  const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
   MeshOptions o;
-  o.experimental_stages = 1;
-  o.max_level = 1;
   Pipeline p;
-  std::string error;
-  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
-  ASSERT_EQ(p.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << p.LastMessage();
-  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(RunPlate(o, &p), Status::kOk) << p.LastMessage();
   double chosen = -1;
   const auto tried = MarginsTried(p.ReportJson(), &chosen);
   ASSERT_FALSE(tried.empty());
@@ -449,9 +455,7 @@ TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
 
   o.margin_search = 0;
   Pipeline q0;
-  ASSERT_EQ(q0.SetOptions(o, &error), Status::kOk) << error;
-  ASSERT_EQ(q0.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << q0.LastMessage();
-  EXPECT_EQ(q0.RunTo(Stage::kFinal), Status::kEmptyInput) << "the 0.3 margin no longer empties the plate";
+  EXPECT_EQ(RunPlate(o, &q0), Status::kEmptyInput) << "the 0.3 margin no longer empties the plate";
   // The message names the margin (cells were inside), not "no grid cell lies inside".
   EXPECT_NE(q0.LastMessage().find("--core-margin"), std::string::npos) << q0.LastMessage();
 }
@@ -461,20 +465,15 @@ TEST(PipelineMatched, MarginSearchMeshesAPlateTheGivenMarginLeavesEmpty) {
 // -> 0.200 at a boundary 0.20 -> 0.41 % of the diagonal from the STL, judge at 20,000
 // samples), and a floor above 0.5 is an option error.
 TEST(PipelineMatched, FitFloorIsPassedOnAndBounded) {
-  const std::vector<uint8_t> stl = BoxStl({0, 0, 0}, {1, 1, 0.1f});
   MeshOptions o;
-  o.experimental_stages = 1;
-  o.max_level = 1;
   o.fit_floor = 0.3;
   Pipeline p;
-  std::string error;
-  ASSERT_EQ(p.SetOptions(o, &error), Status::kOk) << error;
-  ASSERT_EQ(p.Load(stl.data(), stl.size(), "plate.stl"), Status::kOk) << p.LastMessage();
-  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk) << p.LastMessage();
+  ASSERT_EQ(RunPlate(o, &p), Status::kOk) << p.LastMessage();
   EXPECT_NE(p.ReportJson().find("\"fit-floor\":0.3"), std::string::npos);
   EXPECT_EQ(quality::Summarize(p.MeshOf(Stage::kFinal), nullptr).inverted, 0u);
   o.fit_floor = 0.9;
   Pipeline q;
+  std::string error;
   EXPECT_NE(q.SetOptions(o, &error), Status::kOk) << "a floor above 0.5 is accepted";
 }
 
