@@ -154,7 +154,7 @@ bool StageAvailable(std::string stage_name) {
          pipeline::StageAvailable(stage);
 }
 
-/** As StageAvailable, with the options of session id (experimental-stages). */
+/** As StageAvailable, with the options of session id (boundary-matching). */
 bool SessionStageAvailable(int id, std::string stage_name) {
   Pipeline* p = Find(id);
   Stage stage;

@@ -33,7 +33,7 @@ const std::vector<Field>& Fields() {
       {"fit-floor", &MeshOptions::fit_floor, nullptr, 0.001, 0.5},
       {"core-margin", &MeshOptions::core_margin, nullptr, 0, 1},
       {"margin-search", nullptr, &MeshOptions::margin_search, 0, 1},
-      {"experimental-stages", nullptr, &MeshOptions::experimental_stages, 0, 1},
+      {"boundary-matching", nullptr, &MeshOptions::boundary_matching, 0, 1},
   };
   return f;
 }
@@ -94,8 +94,8 @@ const std::vector<OptionInfo>& OptionTable() {
        "before matching, core cells closer to the surface than this fraction of their size are removed", "matched"},
       {"margin-search", "marginSearch", "integer",
        "1: also try 2/3 and 1/2 of core-margin and keep the one whose buffer layer has the fewest folded hexes (at least 20% fewer); 0: core-margin as given", "matched"},
-      {"experimental-stages", "experimentalStages", "integer",
-       "1: also run the experimental matched and final stages (see the README); 0: end at the core", "core"},
+      {"boundary-matching", "boundaryMatching", "integer",
+       "1: run the boundary matching and the quality stage (the final mesh is the output); 0: end at the core, which then keeps every cell inside the solid", "core"},
       {"sizing", "sizing", "json",
        "sizing field (JSON; the CLI takes --sizing FILE.json)", "field"},
   };

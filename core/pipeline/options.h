@@ -36,9 +36,10 @@ struct MeshOptions {
   /// whose buffer layer has the fewest folded hexes, if at least 20 % fewer than
   /// core_margin's own (RunCore in pipeline.cpp); 0 uses core_margin as given.
   int margin_search = 1;
-  /// 1: run the matched and final stages, which are experimental (they are off by default:
-  /// they do not yet meet the issues' targets; see the README). 0: runs end at the core.
-  int experimental_stages = 0;
+  /// 1: run the matched and final stages (the default: the final mesh is the output; the
+  /// core keeps core_margin of room for the buffer layer). 0: runs end at the core, which
+  /// then keeps every cell inside the solid (no margin, no visibility cleanup).
+  int boundary_matching = 1;
   std::string sizing;               ///< sizing field as JSON text (CLI: --sizing FILE.json)
 };
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <new>
 
@@ -27,6 +28,9 @@ namespace hex::pipeline {
 
 namespace {
 
+/// Issue 12's target for the final mesh's minimum scaled Jacobian; below it the run warns.
+constexpr double kTargetScaledJacobian = 0.3;
+
 const char* const kStageNames[kStageCount] = {"read", "features", "grid",
                                                "core", "matched", "final"};
 
@@ -39,7 +43,7 @@ int FirstAffectedStage(const MeshOptions& a, const MeshOptions& b) {
       a.sizing != b.sizing)
     return static_cast<int>(Stage::kGrid);
   if (a.core_margin != b.core_margin || a.margin_search != b.margin_search ||
-      a.experimental_stages != b.experimental_stages)
+      a.boundary_matching != b.boundary_matching)
     return static_cast<int>(Stage::kCore);
   if (a.smooth_iterations != b.smooth_iterations || a.topology_repair != b.topology_repair ||
       a.global_untangle != b.global_untangle || a.fit_floor != b.fit_floor)
@@ -106,11 +110,12 @@ bool ParseStage(const std::string& name, Stage* out) {
 }
 
 bool StageAvailable(Stage s, const MeshOptions& o) {
-  // Runs end at the core stage unless experimental_stages is set. The matching stage
-  // (core/match) and the quality stage (core/smooth) run on every public model with no
-  // inverted element left (the staged fit), but they do not yet meet the issues' targets
-  // (boundary distance, minimum scaled Jacobian at feature curves, speed); see the README.
-  return s <= Stage::kCore || o.experimental_stages != 0;
+  // Runs end at the core stage only with boundary_matching 0. The matching stage (core/match) and
+  // the quality stage (core/smooth) leave no inverted element on any public model, but do
+  // not yet meet every target of the issues (minimum scaled Jacobian at feature curves,
+  // boundary distance where the grid misses parts); the warning final_below_target and the
+  // README say where.
+  return s <= Stage::kCore || o.boundary_matching != 0;
 }
 
 Pipeline::Pipeline() : s_(std::make_unique<State>()) {}
@@ -337,7 +342,7 @@ std::string EmptyCoreAdvice(const State& s) {
 Status RunCore(State& s, const ProgressFn& progress) {
   mesh::CoreOptions co;
   // The margin and the visibility cleanup make room for the matching stage's buffer layer.
-  // Where the core is the output (experimental-stages 0) they would only erode the mesh:
+  // Where the core is the output (boundary-matching 0) they would only erode the mesh:
   // joint at the defaults loses 36% of its volume with the 0.3 margin against 19% without.
   const bool matching = StageAvailable(Stage::kMatched, s.options);
   co.margin = matching ? s.options.core_margin : 0.0;
@@ -443,8 +448,21 @@ Status RunCore(State& s, const ProgressFn& progress) {
   if (mesh::Fragmented(cs) && s.stats.open_edges > 0) {
     // An open surface whose core falls apart: the winding number could not tell inside
     // from outside through its holes. Refuse rather than hand out a mesh full of holes.
-    s.message = s.name + ": " + mesh::OpenSurfaceRejection(cs, s.stats.open_edges);
-    return Status::kInvalidStl;
+    // That is judged on the cells it calls inside, before the margin and the visibility
+    // cleanup thin them: those split thin parts off closed surfaces too (open_teapot's
+    // core at the 0.3 margin is 5 pieces, without it 1).
+    mesh::CoreStats decided = cs;
+    if (matching) {
+      mesh::CoreOptions plain = co;
+      plain.margin = 0;
+      plain.visible_normals = false;
+      const mesh::CoreResult c0 = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, plain);
+      if (c0.status == Status::kOk) decided = mesh::MeasureCore(c0.mesh, s.surface, s.stats.volume);
+    }
+    if (mesh::Fragmented(decided)) {
+      s.message = s.name + ": " + mesh::OpenSurfaceRejection(decided, s.stats.open_edges);
+      return Status::kInvalidStl;
+    }
   }
   if (mesh::Fragmented(cs)) cr.warnings.push_back(mesh::FragmentationWarning(cs, s.stats.open_edges));
   s.meshes[3] = std::move(cr.mesh);
@@ -473,6 +491,34 @@ Status RunMatched(State& s, const ProgressFn& progress) {
   return Status::kOk;
 }
 
+/** A final mesh with an inverted element or with boundary nodes lying on boundary faces of
+ *  another part of the mesh (two sheets of the boundary on each other: not conforming, as
+ *  any mesh checker sees it) is not handed out. The matched and final meshes are withdrawn
+ *  (both stages stay done, with their reports and warnings; their meshes are empty), so the
+ *  output is the core mesh, valid, with the warning final_invalid saying why and where. */
+void WithdrawFittedMeshes(State& s) {
+  const smooth::ImproveStats& f = s.final_stats;
+  std::string m = "the fitted mesh is not valid:";
+  if (f.inverted_after > 0) m += " " + std::to_string(f.inverted_after) + " elements stay inverted;";
+  if (f.contacts_exact > 0) {
+    char box[160];
+    const Box3& b = f.contacts_exact_box;
+    std::snprintf(box, sizeof box, "(%.4g, %.4g, %.4g) - (%.4g, %.4g, %.4g)", b.min[0], b.min[1],
+                  b.min[2], b.max[0], b.max[1], b.max[2]);
+    m += " " + std::to_string(f.contacts_exact) +
+         " boundary nodes lie on boundary faces of another part of the mesh, in the box " + box +
+         " (two sheets of the boundary meet: where the core lost a part thinner than about two "
+         "cells, or on surfaces of a self-intersecting input that lie inside the solid);";
+  }
+  m += " the matched and final meshes are withdrawn and the output is the core mesh. Finer "
+       "cells usually separate the sheets: raise --max-level or give a smaller --size";
+  s.warnings[static_cast<int>(Stage::kFinal)].push_back({"final_invalid", m});
+  const int mi = static_cast<int>(Stage::kMatched), fi = static_cast<int>(Stage::kFinal);
+  s.meshes[mi] = HexMesh{};
+  s.quality[mi] = quality::QualitySummary{};
+  s.meshes[fi] = HexMesh{};
+}
+
 /** The quality stage (core/smooth) on the matched mesh and its node constraints. */
 Status RunFinal(State& s, const ProgressFn& progress) {
   smooth::ImproveOptions o;
@@ -491,10 +537,14 @@ Status RunFinal(State& s, const ProgressFn& progress) {
     // A bad constraint table is a bug of the matching stage, not a user error.
     return r.status == Status::kInvalidOption ? Status::kInternal : r.status;
   }
-  s.meshes[static_cast<int>(Stage::kFinal)] = std::move(r.mesh);
-  s.final_constraints = std::move(r.constraints);
   s.final_stats = r.stats;
   s.warnings[static_cast<int>(Stage::kFinal)] = std::move(r.warnings);
+  if (r.stats.inverted_after > 0 || r.stats.contacts_exact > 0) {
+    WithdrawFittedMeshes(s);
+    return Status::kOk;
+  }
+  s.meshes[static_cast<int>(Stage::kFinal)] = std::move(r.mesh);
+  s.final_constraints = std::move(r.constraints);
   return Status::kOk;
 }
 
@@ -567,18 +617,24 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
   if (s.status == Status::kOk && !StageAvailable(last, s.options)) {
     s.all_warnings.push_back(
         {"stage_not_implemented", std::string("stage '") + StageName(last) +
-                                      "' is not implemented in this build; results end at '" +
-                                      StageName(LastDone()) +
-                                      "' (experimental-stages 1 runs the experimental matched "
-                                      "and final stages)"});
+                                      "' is not run with boundary-matching 0; results end at '" +
+                                      StageName(LastDone()) + "'"});
   }
-  if (s.status == Status::kOk && s.options.experimental_stages && s.done[static_cast<int>(Stage::kMatched)])
+  const int fi = static_cast<int>(Stage::kFinal);
+  if (s.status == Status::kOk && s.done[fi] && s.quality[fi].hexes > 0 &&
+      s.quality[fi].min_scaled_jacobian < kTargetScaledJacobian) {
+    // Histogram bins of 0.1 over [-1, 1]: the first 13 lie below 0.3.
+    std::size_t below = 0;
+    for (int b = 0; b < 13; ++b) below += s.quality[fi].sj_histogram[b];
+    char worst[32];
+    std::snprintf(worst, sizeof worst, "%.3f", s.quality[fi].min_scaled_jacobian);
     s.all_warnings.push_back(
-        {"experimental_stages",
-         "the matched and final stages are experimental: their meshes have no inverted element "
-         "on the public models, but boundary nodes the staged fit could not bring back stay off "
-         "the STL (final.off_target_nodes), elements at feature curves can be poor (scaled "
-         "Jacobian below 0.1), and the quality stage is slow; see the README"});
+        {"final_below_target",
+         std::to_string(below) + " of " + std::to_string(s.quality[fi].hexes) +
+             " final elements have a scaled Jacobian below 0.3 (the worst " + std::string(worst) +
+             "; where they are: the report's worst elements); --fit-floor 0.3 raises them at "
+             "the cost of boundary nodes left off the STL"});
+  }
   return s.status;
 }
 

@@ -123,6 +123,7 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("coincident_after").Int(f.coincident_after);
   w.Key("contacts_before").Int(f.contacts_before);
   w.Key("contacts_after").Int(f.contacts_after);
+  w.Key("contacts_exact").Int(f.contacts_exact);
   w.Key("contact_guard").Bool(f.contact_guard);
   w.Key("elastic").BeginObject();
   w.Key("kept").Bool(f.elastic_kept);

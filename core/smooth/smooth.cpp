@@ -44,6 +44,10 @@ constexpr double kFoldSj = 1e-3;
 /// A boundary node closer than this x its edge length to a boundary quad it is not on
 /// touches it (ContactNodes).
 constexpr double kContactTol = 0.02;
+/// Boundary nodes within this x their edge length of a boundary quad they are not on lie on
+/// it as far as a mesh checker can tell (the judge's hanging-node test: 1e-6 of the quad's
+/// size): the final mesh is then not conforming (ImproveStats::contacts_exact).
+constexpr double kExactContactTol = 1e-6;
 /** Internal kind of a curve node released to the whole surface (output as kSurface). */
 constexpr uint8_t kAnySurface = 4;
 
@@ -920,12 +924,12 @@ std::vector<uint8_t> WithinRings(const Work& w, const std::vector<uint8_t>& seed
   return in;
 }
 
-/** Boundary nodes touching a boundary quad they are not on (Touches at kContactTol). */
-std::vector<uint32_t> ContactNodes(const Work& w) {
+/** Boundary nodes touching a boundary quad they are not on (Touches at tol). */
+std::vector<uint32_t> ContactNodes(const Work& w, double tol = kContactTol) {
   std::vector<uint32_t> out;
   const QuadGrid g = BuildQuadGrid(w);
   for (uint32_t v = 0; v < w.on_boundary.size(); ++v)
-    if (w.on_boundary[v] && Touches(w, g, v, NodePos(w, v), kContactTol)) out.push_back(v);
+    if (w.on_boundary[v] && Touches(w, g, v, NodePos(w, v), tol)) out.push_back(v);
   return out;
 }
 
@@ -1539,6 +1543,15 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
     if (l > 0) r->stats.max_off_target_rel = std::max(r->stats.max_off_target_rel, gap / l);
   }
   r->stats.contacts_after = ContactNodes(w).size();
+  if (r->stats.contacts_after > 0) {
+    const std::vector<uint32_t> exact = ContactNodes(w, kExactContactTol);
+    r->stats.contacts_exact = exact.size();
+    for (uint32_t v : exact)
+      for (int d = 0; d < 3; ++d) {
+        r->stats.contacts_exact_box.min[d] = std::min(r->stats.contacts_exact_box.min[d], NodePos(w, v)[d]);
+        r->stats.contacts_exact_box.max[d] = std::max(r->stats.contacts_exact_box.max[d], NodePos(w, v)[d]);
+      }
+  }
   r->stats.inverted_after = 0;
   r->stats.min_sj_after = w.sj.empty() ? 0 : kInf;
   for (double q : w.sj) {

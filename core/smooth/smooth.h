@@ -168,6 +168,10 @@ struct ImproveStats {
   /// boundary touching; at the start (pulled back and refitted with a guard against it) and
   /// at the end.
   std::size_t contacts_before = 0, contacts_after = 0;
+  /// Of contacts_after, the nodes within 1e-6 of their edge length of such a quad: on it,
+  /// for any mesh checker (a hanging node), so the mesh is not conforming there.
+  std::size_t contacts_exact = 0;
+  Box3 contacts_exact_box;  ///< bounding box of those nodes (empty when there are none)
   bool contact_guard = true;  ///< false: the result is the rerun without the guard
   /// Global untangling (ImproveOptions::elastic): hexes in its region, L-BFGS iterations,
   /// folded hexes (SJ <= 0.001) touching its nodes before and after, whether it was kept,

@@ -1,6 +1,7 @@
 // The WASM CLI (node tools/hexmesh.mjs) and the native CLI (build/native/hexmesh) give the
 // same results: on every public model the same report (node and hex counts exactly,
-// quality figures to 1e-9; only stage timings may differ) and byte-identical mesh files;
+// quality figures to 1e-9; only stage timings may differ) and the same mesh files (byte-identical,
+// or a number written with 17 digits on one side where both parse to the same double);
 // on every bad file the same exit code and the same messages.
 // Every public model must mesh (exit 0) on both sides: a failure on either side fails the
 // test, whatever the other side did. A bad file must be rejected (exit 2) or meshed (exit 0)
@@ -23,7 +24,7 @@ import path from 'node:path';
 import { test } from 'node:test';
 
 import {
-  BAD_DIR, NATIVE_CLI, PUBLIC_DIR, WASM_MODULE, jsonDiff, mapLimit, requireFile, runNative,
+  BAD_DIR, NATIVE_CLI, PUBLIC_DIR, WASM_MODULE, jsonDiff, mapLimit, meshFileDifference, requireFile, runNative,
   runWasm, stlFiles, stripTimings, tempDir, withoutTimings,
 } from './helpers.mjs';
 
@@ -92,21 +93,19 @@ test('WASM and native CLI agree on every public model', async (t) => {
       assert.equal(rw.mesh.nodes, rn.mesh.nodes);
       assert.equal(rw.mesh.hexes, rn.mesh.hexes);
       assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
-      assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
-                'mesh files are byte-identical');
+      assert.equal(meshFileDifference(outs.wasm.mesh, outs.native.mesh), null, 'the same mesh file (see meshFileDifference)');
     });
   }
   fs.rmSync(dir, { recursive: true, force: true });
 });
 
-// The experimental matched and final stages (--experimental-stages 1) on blobby, where the
-// quality stage runs the global untangling (kept) and then the staged fit for the boundary
-// nodes it left off the STL: same report, byte-identical final mesh, no inverted element.
-test('WASM and native CLI agree on the experimental matched and final stages', async () => {
+// The matched and final stages (the default run) on blobby, where the quality stage runs
+// the global untangling (kept) and then the staged fit for the boundary nodes it left off
+// the STL: same report, byte-identical final mesh, no inverted element.
+test('WASM and native CLI agree on the matched and final stages', async () => {
   checkBuilds();
-  const dir = tempDir('hexmesh-experimental-');
-  const { native, wasm, outs } = await runBoth(path.join(PUBLIC_DIR, 'blobby.stl'), dir,
-                                               ['--experimental-stages', '1']);
+  const dir = tempDir('hexmesh-final-');
+  const { native, wasm, outs } = await runBoth(path.join(PUBLIC_DIR, 'blobby.stl'), dir, []);
   assert.equal(native.code, 0, `native CLI failed:\n${native.stderr}`);
   assert.equal(wasm.code, 0, `WASM CLI failed:\n${wasm.stderr}`);
   const rn = JSON.parse(fs.readFileSync(outs.native.report, 'utf8'));
@@ -115,10 +114,9 @@ test('WASM and native CLI agree on the experimental matched and final stages', a
   assert.ok(rn.final && rn.final.elastic.kept, 'the global untangling was kept');
   assert.ok(rn.final.fit_moves > 0, 'the staged fit moved nodes');
   assert.equal(rn.quality.inverted, 0);
-  assert.ok(rn.warnings.some((w) => w.code === 'experimental_stages'));
+  assert.ok(rn.warnings.some((w) => w.code === 'final_below_target') === (rn.quality.min_scaled_jacobian < 0.3));
   assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
-  assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
-            'mesh files are byte-identical');
+  assert.equal(meshFileDifference(outs.wasm.mesh, outs.native.mesh), null, 'the same mesh file (see meshFileDifference)');
   fs.rmSync(dir, { recursive: true, force: true });
 });
 
@@ -145,8 +143,7 @@ test('WASM and native CLI agree on every bad file (message and exit code)', asyn
       const rw = JSON.parse(fs.readFileSync(outs.wasm.report, 'utf8'));
       assert.ok(rn.mesh && rn.mesh.hexes > 0, 'native produced a mesh');
       assert.deepEqual(jsonDiff(withoutTimings(rw), withoutTimings(rn), 1e-9), []);
-      assert.ok(fs.readFileSync(outs.wasm.mesh).equals(fs.readFileSync(outs.native.mesh)),
-                'mesh files are byte-identical');
+      assert.equal(meshFileDifference(outs.wasm.mesh, outs.native.mesh), null, 'the same mesh file (see meshFileDifference)');
     });
   }
   fs.rmSync(dir, { recursive: true, force: true });

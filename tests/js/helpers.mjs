@@ -75,6 +75,24 @@ export function stripTimings(stderr) {
   return stderr.split('\n').filter((l) => !/ done in [0-9.]+ s$/.test(l)).join('\n');
 }
 
+/** Whether two text mesh files hold the same mesh: byte-identical, or differing only where
+    one number is written with more digits than the other and both parse to the same
+    double (Emscripten's libc++ has no floating-point std::to_chars, so the writer's %g
+    fallback sometimes writes 17 digits where the native build writes the shortest 16).
+    Returns null when they are the same, else the first differing token pair. */
+export function meshFileDifference(a, b) {
+  const x = fs.readFileSync(a), y = fs.readFileSync(b);
+  if (x.equals(y)) return null;
+  const tx = x.toString('latin1').split(/\s+/), ty = y.toString('latin1').split(/\s+/);
+  if (tx.length !== ty.length) return `token counts ${tx.length} vs ${ty.length}`;
+  for (let i = 0; i < tx.length; ++i) {
+    if (tx[i] === ty[i]) continue;
+    const u = Number(tx[i]), v = Number(ty[i]);
+    if (!(Number.isFinite(u) && u === v)) return `token ${i}: '${tx[i]}' vs '${ty[i]}'`;
+  }
+  return null;
+}
+
 /** A report with wall-clock fields removed (they are the only ones allowed to differ). */
 export function withoutTimings(report) {
   const r = structuredClone(report);

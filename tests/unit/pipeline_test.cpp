@@ -96,8 +96,17 @@ TEST(PipelineTest, RunsToCoreAndReusesStages) {
   EXPECT_FALSE(p.Done(Stage::kFeatures));
   EXPECT_FALSE(p.Done(Stage::kCore));
   ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk);
-  EXPECT_EQ(p.LastDone(), Stage::kCore);  // matched/final not enabled in this build
+  EXPECT_EQ(p.LastDone(), Stage::kFinal);  // the default runs every stage
   bool warned = false;
+  for (const Warning& w : p.Warnings()) warned |= w.code == "stage_not_implemented";
+  EXPECT_FALSE(warned);
+  // With boundary-matching 0 a run to the final stage ends at the core, with a warning.
+  o.boundary_matching = 0;
+  ASSERT_EQ(p.SetOptions(o, &msg), Status::kOk);
+  EXPECT_TRUE(p.Done(Stage::kGrid));
+  EXPECT_FALSE(p.Done(Stage::kCore));
+  ASSERT_EQ(p.RunTo(Stage::kFinal), Status::kOk);
+  EXPECT_EQ(p.LastDone(), Stage::kCore);
   for (const Warning& w : p.Warnings()) warned |= w.code == "stage_not_implemented";
   EXPECT_TRUE(warned);
 }
