@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Benchmark: the native pipeline on every public model, one table row per model
-(triangles, grid level, hexes, seconds per stage, total wall time; for the matched stage
-also the core's boundary nodes, its microseconds per boundary node and its share of the
-stages' total)."""
+(triangles, grid level, final hexes, seconds per stage, total wall time and hexes per
+second end to end; for the matched stage also the core's boundary nodes, its microseconds
+per boundary node and its share of the stages' total). Extra arguments go to the CLI."""
 import json
 import os
 import subprocess
@@ -18,10 +18,10 @@ PUBLIC = os.path.join(SHARED, "corpus", "public")
 
 def main():
     models = sorted(f for f in os.listdir(PUBLIC) if f.endswith(".stl"))
-    stages = ["read", "features", "grid", "core", "matched"]
+    stages = ["read", "features", "grid", "core", "matched", "final"]
     print("| model | triangles | level | hexes | " + " | ".join(s + " s" for s in stages) +
-          " | boundary nodes | matched us/node | matched share | wall s |")
-    print("|---" * (len(stages) + 8) + "|")
+          " | boundary nodes | matched us/node | matched share | wall s | hexes/s |")
+    print("|---" * (len(stages) + 9) + "|")
     with tempfile.TemporaryDirectory() as tmp:
         for m in models:
             rep = os.path.join(tmp, "r.json")
@@ -37,9 +37,10 @@ def main():
             nodes = r.get("matching", {}).get("boundary_nodes", 0)
             per_node = 1e6 * sec.get("matched", 0) / nodes if nodes else 0
             share = sec.get("matched", 0) / max(sum(sec.values()), 1e-12)
-            print("| %s | %d | %d | %d | %s | %d | %.1f | %.0f%% | %.2f |" % (
+            print("| %s | %d | %d | %d | %s | %d | %.1f | %.0f%% | %.2f | %.0f |" % (
                 m[:-4], r["input"]["triangles"], r["grid"]["level"], r["mesh"]["hexes"],
-                " | ".join("%.3f" % sec.get(s, 0) for s in stages), nodes, per_node, 100 * share, wall))
+                " | ".join("%.3f" % sec.get(s, 0) for s in stages), nodes, per_node, 100 * share, wall,
+                r["mesh"]["hexes"] / wall))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@
 //
 // Usage: node tests/e2e/app.test.mjs [--only name,name] [--keep-open]
 // Env: HEXMESH_SHARED_DIR (default <repo>/../shared), CHROMIUM (default /usr/bin/chromium),
-//      E2E_MODEL (default pinion), E2E_BIG_MODEL (default rocker_arm),
+//      E2E_MODEL (default u_block), E2E_BIG_MODEL (default rocker_arm),
 //      E2E_BIG_PARAMS (form fields for the long-task run, default none), E2E_LONGTASK_STRICT=1 (fail over 100 ms).
 import { chromium } from 'playwright-core';
 import { spawn, spawnSync } from 'node:child_process';
@@ -21,12 +21,12 @@ const SHARED = process.env.HEXMESH_SHARED_DIR || path.resolve(REPO, '../shared')
 const SHOTS = path.join(REPO, 'tests/e2e/screenshots');
 const CLI = path.join(REPO, 'build/native/hexmesh');
 const WASM = path.join(REPO, 'build/wasm/hexmesh.mjs');
-const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'pinion'}.stl`);
+const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'u_block'}.stl`);
 const BIG_MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_BIG_MODEL || 'rocker_arm'}.stl`);
 const BAD_MODEL = path.join(SHARED, 'corpus/bad/truncated_binary_anchor.stl');
 const EMPTY_MODEL = path.join(SHARED, 'corpus/bad/empty.stl');
 // The 1M-hex responsiveness run (max-level=3, ~90 s) is a benchmark: tools/bench sets
-// E2E_BIG_PARAMS=max-level=3 E2E_LONGTASK_STRICT=1. In npm test the big model meshes at the
+// E2E_BIG_PARAMS=max-level=3,boundary-matching=0 E2E_LONGTASK_STRICT=1 (the 1M-hex core). In npm test the big model meshes at the
 // defaults and the longest task is only reported.
 const LONGTASK_STRICT = process.env.E2E_LONGTASK_STRICT === '1';
 const BIG_PARAMS = (process.env.E2E_BIG_PARAMS ?? '').split(',').filter(Boolean)
@@ -491,20 +491,18 @@ async function runTests() {
     CLI, SHARED, SHOTS, MODEL, BIG_MODEL, MESH_TIMEOUT,
   });
 
-  // The experimental matched and final stages, asked for in the Parameters form: the page
-  // shows the final mesh (the top view), built, with no inverted element in the report,
-  // and the experimental warning; set back to 0, the next run ends at the core again.
-  await test('experimental_stages_show_the_final_mesh', async () => {
+  // The matched and final stages (the default): the page shows the final mesh (the top
+  // view), built, with no inverted element in the report; with boundary-matching 0 in the
+  // Parameters form the next run ends at the core, and set back to 1 it has the final again.
+  await test('default_run_shows_the_final_mesh', async () => {
     await page.goto(baseUrl);
     await page.waitForFunction(() => window.__hexmesh && /^(done|error)/.test(window.__hexmesh.status), null, { timeout: MESH_TIMEOUT });
     await page.locator('#params-card summary').click();
-    const field = page.locator('#opt-experimental-stages');
-    check(await field.count() === 1, 'no experimental-stages field in the Parameters form');
-    await field.fill('1');
-    await field.dispatchEvent('input');
+    const field = page.locator('#opt-boundary-matching');
+    check(await field.count() === 1, 'no boundary-matching field in the Parameters form');
     const sphere = path.join(SHARED, 'corpus/public', 'sphere.stl');
     let st = await meshFile(sphere);
-    check(st === 'done', `sphere with experimental stages: status '${st}'`);
+    check(st === 'done', `sphere: status '${st}'`);
     await waitViews();
     const av = await page.evaluate(() => window.__hexmesh.available());
     check(av.matched && av.final, `matched/final not available: ${JSON.stringify(av)}`);
@@ -515,16 +513,19 @@ async function runTests() {
     const last = await page.evaluate(() => window.__hexmesh.last);
     check(last && last.meshHexes.final > 0 && last.minScaledJacobian > 0,
           `final: ${last && last.meshHexes.final} hexes, min SJ ${last && last.minScaledJacobian}`);
-    check(last.warnings.some((w) => w.code === 'experimental_stages'), 'no experimental_stages warning');
-    await shot('experimental_final');
+    check(last.warnings.some((w) => w.code === 'final_below_target') === (last.minScaledJacobian < 0.3),
+          'final_below_target warning does not follow the minimum scaled Jacobian');
+    await shot('final');
     await field.fill('0');
     await field.dispatchEvent('input');
     const n = await runs();
     await page.click('#remesh');
     st = await waitSettled(n);
-    check(st === 'done', `back to the defaults: status '${st}'`);
+    check(st === 'done', `boundary-matching 0: status '${st}'`);
     const av2 = await page.evaluate(() => window.__hexmesh.available());
     check(!av2.final && av2.core, `with 0 the run still has the final stage: ${JSON.stringify(av2)}`);
+    await field.fill('1');
+    await field.dispatchEvent('input');
     await page.locator('#params-card summary').click();
   });
 

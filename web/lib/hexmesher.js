@@ -60,7 +60,7 @@ const DEFAULT_MODULE_URL = new URL('../../build/wasm/hexmesh.mjs', import.meta.u
  *             final: MeshArrays|null}} meshes   each stage's mesh, null when not run
  * @property {{features: boolean, grid: boolean, core: boolean, matched: boolean,
  *             final: boolean}} available         which stages this core runs with the call's
- *             options (matched and final only with experimentalStages: 1)
+ *             options (matched and final unless boundaryMatching: 0)
  * @property {{stage: string, seconds: number}[]} timings
  * @property {{code: string, message: string}[]} warnings
  */
