@@ -356,6 +356,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
   if (matching && s.options.margin_search && co.margin > 0)
     margins = {co.margin, std::round(co.margin * 2 / 3 * 1e9) / 1e9, co.margin / 2};  // 0.3: 0.2, 0.15
   s.core_info.margins_tried.clear();
+  s.core_info.margin_pieces.clear();
   // Which cells are inside does not depend on the margin: classified once.
   const mesh::CoreCells cells = mesh::ClassifyCells(s.meshes[2], *s.bvh, StageSpan(progress, Stage::kCore, 0, 0.5));
   if (cells.status != Status::kOk) {
@@ -366,7 +367,17 @@ Status RunCore(State& s, const ProgressFn& progress) {
   std::unique_ptr<match::MatchResult> kept_match;  // the matching of cr, when searched
   s.searched_match.reset();
   s.core_info.margin = margins[0];
-  std::size_t best_folds = 0;
+  std::size_t best_folds = 0, best_pieces = 0;
+  // Pieces of the core with no margin (the cells the winding number calls inside, made
+  // manifold): what a margin must not split further.
+  std::size_t plain_pieces = 0;
+  if (margins.size() > 1) {
+    mesh::CoreOptions plain = co;
+    plain.margin = 0;
+    plain.visible_normals = false;
+    const mesh::CoreResult c0 = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, plain);
+    if (c0.status == Status::kOk) plain_pieces = mesh::ComponentCount(c0.mesh);
+  }
   // The given margin left no cell (a part about two cells thick): the smaller ones may.
   bool given_empty = false;
   const double span = 0.5 / static_cast<double>(margins.size());
@@ -401,16 +412,27 @@ Status RunCore(State& s, const ProgressFn& progress) {
       break;
     }
     const std::size_t folds = mr->stats.unrepaired_folds;
+    const std::size_t pieces = mesh::ComponentCount(ci.mesh);
     s.core_info.margins_tried.push_back({margins[i], folds});
-    // The given margin unless another one folds at least 20 % fewer (and the fewest); when
-    // the given one left nothing, the one of the others that folds fewest.
-    const bool take = given_empty ? cr.status != Status::kOk || folds < best_folds
-                                  : i == 0 || (5 * folds <= 4 * s.core_info.margins_tried[0].second &&
-                                               folds < best_folds);
+    s.core_info.margin_pieces.push_back(pieces);
+    // First a core in no more pieces than with no margin at all: a margin that splits a
+    // thin part off leaves the final mesh in disconnected pieces (fan: 10 pieces at 0.3, 5
+    // at 0.2, 1 at 0.15 and with no margin). Fewer but still more pieces do not count
+    // (scad_example001: 45 at 0.3, 41 at 0.2, whose final mesh came out invalid). Then the
+    // given margin unless another one folds at least 20 % fewer (and the fewest); when the
+    // given one left nothing, the one of the others that folds fewest.
+    const bool connected = pieces <= plain_pieces, best_connected = best_pieces <= plain_pieces;
+    const bool fewer_pieces = cr.status == Status::kOk && connected && !best_connected;
+    const bool as_many = cr.status == Status::kOk && connected == best_connected;
+    const bool take = given_empty ? cr.status != Status::kOk || fewer_pieces || (as_many && folds < best_folds)
+                                  : i == 0 || fewer_pieces ||
+                                        (as_many && 5 * folds <= 4 * s.core_info.margins_tried[0].second &&
+                                         folds < best_folds);
     if (take) {
       cr = std::move(ci);
       kept_match = std::move(mr);
       best_folds = folds;
+      best_pieces = pieces;
       s.core_info.margin = margins[i];
     }
   }

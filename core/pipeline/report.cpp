@@ -213,10 +213,11 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
     w.Key("volume_fraction").Number(s.core_info.volume_fraction);
     w.Key("margin").Number(s.core_info.margin);
     w.Key("margins_tried").BeginArray();
-    for (const auto& [margin, folds] : s.core_info.margins_tried) {
+    for (std::size_t i = 0; i < s.core_info.margins_tried.size(); ++i) {
       w.BeginObject();
-      w.Key("margin").Number(margin);
-      w.Key("unrepaired_folds").Int(folds);
+      w.Key("margin").Number(s.core_info.margins_tried[i].first);
+      w.Key("unrepaired_folds").Int(s.core_info.margins_tried[i].second);
+      if (i < s.core_info.margin_pieces.size()) w.Key("pieces").Int(s.core_info.margin_pieces[i]);
       w.EndObject();
     }
     w.EndArray();

@@ -49,6 +49,7 @@ struct CoreInfo {
   /// its matching left (MeshOptions::margin_search; one entry without the search).
   double margin = 0;
   std::vector<std::pair<double, std::size_t>> margins_tried;
+  std::vector<std::size_t> margin_pieces;  ///< core pieces at each of margins_tried
 };
 
 struct Pipeline::State {

@@ -20,6 +20,7 @@
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
 #include "core/mesh/core_mesh.h"
+#include "core/mesh/mesh_stats.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
 
@@ -427,6 +428,35 @@ TEST(PipelineMatched, MarginSearchKeepsTheMarginWithClearlyFewerFolds) {
   const auto one = MarginsTried(q.ReportJson(), &chosen);
   EXPECT_TRUE(one.empty());
   EXPECT_EQ(chosen, 0.3);
+}
+
+/** The "pieces" of each entry of the report's margins_tried, in order. */
+std::vector<long> PiecesTried(const std::string& report) {
+  std::vector<long> out;
+  const std::size_t begin = report.find("\"margins_tried\":"), end = report.find(']', begin);
+  for (std::size_t at = report.find("\"pieces\":", begin); at < end; at = report.find("\"pieces\":", at + 1))
+    out.push_back(std::atol(report.c_str() + at + 9));
+  return out;
+}
+
+// Connectivity comes before folds: on fan the 0.3 and 0.2 margins split the thin blades off
+// the core (10 and 5 pieces, 0.2 with the fewest folds), 0.15 keeps it in one piece as the
+// margin-free core is; the search keeps 0.15, and the final mesh is one piece.
+TEST(PipelineMatched, MarginSearchKeepsTheCoreInOnePiece) {
+  Pipeline p;
+  RunModel("fan.stl", Stage::kFinal, &p);
+  const std::string report = p.ReportJson();
+  double chosen = -1;
+  const auto tried = MarginsTried(report, &chosen);
+  const std::vector<long> pieces = PiecesTried(report);
+  ASSERT_EQ(tried.size(), 3u);
+  ASSERT_EQ(pieces.size(), 3u) << report.substr(0, 2000);
+  EXPECT_GT(pieces[0], 1);
+  EXPECT_GT(pieces[1], 1);
+  EXPECT_EQ(pieces[2], 1);
+  EXPECT_LT(tried[1].second, tried[2].second) << "0.2 no longer folds fewer than 0.15: the test shows nothing";
+  EXPECT_EQ(chosen, 0.15);
+  EXPECT_EQ(mesh::ComponentCount(p.MeshOf(Stage::kFinal)), 1u);
 }
 
 /** Binary STL bytes of the box [lo, hi] (12 triangles, outward). */
