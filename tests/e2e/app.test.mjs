@@ -6,7 +6,7 @@
 //
 // Usage: node tests/e2e/app.test.mjs [--only name,name] [--keep-open]
 // Env: HEXMESH_SHARED_DIR (default <repo>/../shared), CHROMIUM (default /usr/bin/chromium),
-//      E2E_MODEL (default u_block), E2E_BIG_MODEL (default rocker_arm),
+//      E2E_MODEL (default dragknob), E2E_BIG_MODEL (default rocker_arm),
 //      E2E_BIG_PARAMS (form fields for the long-task run, default none), E2E_LONGTASK_STRICT=1 (fail over 100 ms).
 import { chromium } from 'playwright-core';
 import { spawn, spawnSync } from 'node:child_process';
@@ -21,7 +21,7 @@ const SHARED = process.env.HEXMESH_SHARED_DIR || path.resolve(REPO, '../shared')
 const SHOTS = path.join(REPO, 'tests/e2e/screenshots');
 const CLI = path.join(REPO, 'build/native/hexmesh');
 const WASM = path.join(REPO, 'build/wasm/hexmesh.mjs');
-const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'u_block'}.stl`);
+const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'dragknob'}.stl`);
 const BIG_MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_BIG_MODEL || 'rocker_arm'}.stl`);
 const BAD_MODEL = path.join(SHARED, 'corpus/bad/truncated_binary_anchor.stl');
 const EMPTY_MODEL = path.join(SHARED, 'corpus/bad/empty.stl');

@@ -14,8 +14,10 @@
 // defaults natively; comparing all 19 at the defaults here as well took 449 s of the suite's
 // 742 s (2 cores), and the lead's later stages make default runs slower still. The cheap runs
 // still cover every model through read, features, grid and core. Bad files run at
-// --max-level 2, where the README's reject/repair outcome holds for each of them (at level 1
-// the non-manifold example017 has no core). HEXMESH_PARITY_DEFAULTS=all runs every file at
+// --max-level 2 to the core (--stage core), where the README's reject/repair outcome holds
+// for each of them (at level 1 the non-manifold example017 has no core); their repairs and
+// messages come from the read stage, and the later stages are compared on the public models
+// (running them to the end as well took 28 s for degenerate_triangles_joint alone). HEXMESH_PARITY_DEFAULTS=all runs every file at
 // the default options (the full comparison, ~12 min); HEXMESH_PARITY_ARGS adds options to
 // every run.
 import assert from 'node:assert/strict';
@@ -32,7 +34,7 @@ const MESH_ARGS = (process.env.HEXMESH_PARITY_ARGS ?? '').split(/\s+/).filter(Bo
 const ALL_DEFAULTS = process.env.HEXMESH_PARITY_DEFAULTS === 'all';
 const DEFAULT_MODELS = ['dragknob.stl', 'sphere.stl', 'u_block.stl'];
 const LEVEL_2_MODELS = ['mech_test.stl', 'scad_example019.stl'];
-const BAD_ARGS = ['--max-level', '2'];
+const BAD_ARGS = ['--max-level', '2', '--stage', 'core'];
 
 /** Options for a public model (see the header). */
 function publicArgs(name) {
