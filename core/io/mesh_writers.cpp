@@ -67,6 +67,25 @@ void AppendShortest(std::string* out, T v, int min_digits, int max_digits) {
 }
 
 void AppendDouble(std::string* out, double v) { AppendShortest(out, v, 15, 17); }
+
+/** As AppendDouble, in at most 20 characters: Abaqus and CalculiX read at most 20 per field
+ *  of a *NODE line (CalculiX stops with "*ERROR reading *NODE" on a longer one, such as the
+ *  22 of "1.9347646037784005e-06"). Where the shortest exact form is longer, the most
+ *  significant digits that fit (at least 14: a relative change of 1e-14 at most). */
+void AppendDouble20(std::string* out, double v) {
+  constexpr std::size_t kField = 20;
+  const std::size_t start = out->size();
+  AppendDouble(out, v);
+  if (out->size() - start <= kField) return;
+  out->resize(start);
+  char buf[40];
+  int n = 0;
+  for (int digits = 16; digits >= 1; --digits) {
+    n = FormatDouble(v, digits, buf, sizeof buf);
+    if (n <= static_cast<int>(kField)) break;
+  }
+  out->append(buf, static_cast<std::size_t>(n));
+}
 void AppendFloat(std::string* out, float v) { AppendShortest(out, v, 6, 9); }
 
 /** True when a per-hex array is present (one entry per hex; empty means
@@ -472,7 +491,7 @@ std::string WriteAbaqus(const HexMesh& mesh) {
     AppendUint(&out, i + 1);
     for (int k = 0; k < 3; ++k) {
       out.append(", ");
-      AppendDouble(&out, mesh.positions[3 * i + k]);
+      AppendDouble20(&out, mesh.positions[3 * i + k]);
     }
     out.push_back('\n');
   }

@@ -1,15 +1,17 @@
 #!/usr/bin/python3
 """A real finite-element solver accepts hexmesh's meshes: CalculiX (Debian calculix-ccx,
 installed by tools/bootstrap) solves a linear-elastic static problem on the .inp export of a
-public CAD model: steel, the nodes of the lowest z layer fixed, gravity along -z.
+public CAD model: steel, the nodes of one flat face fixed (the bounding-box plane holding
+the most nodes), gravity along -z.
 
 Checks: ccx exits 0, its output has no "nonpositive jacobian" (nor any *ERROR), and the
-printed displacements are finite and not all zero. A control run flips one element (mirrors
+printed displacements are finite, not all zero, and below 1e-3 of the diagonal (a solid
+held on a face; a mechanism or a floating piece moves by far more). A control run flips one element (mirrors
 its node order, so its Jacobian is negative) and must be refused by ccx with that message,
 so the check is known to catch a bad element.
 
-usage: /usr/bin/python3 calculix_test.py [MODEL=u_block] [--stage S] [hexmesh options...]
-(default options: --max-level 1, which keeps the solve to seconds)
+usage: /usr/bin/python3 calculix_test.py [MODEL=fandisk] [--stage S] [hexmesh options...]
+(default options: --max-level 2, which keeps the solve to seconds)
 Exit status: 0 pass, 1 fail, 77 ccx is not installed (skip)."""
 import math
 import os
@@ -56,13 +58,27 @@ def read_inp(path):
     return lines, nodes, first_elem, count
 
 
-def deck(lines, nodes):
-    """The mesh plus the analysis: the nodes within 1e-6 of the diagonal of the lowest z."""
-    zs = [p[2] for p in nodes.values()]
+def fixed_face(nodes):
+    """The nodes of the flattest extreme face: of the six bounding-box planes, the one with
+    the most nodes within 1e-6 of the diagonal of it (a fitted mesh has its nodes on the
+    part's flat faces; the lowest z alone can be an edge or a point, and a solid held there
+    turns about it). Returns (node ids, diagonal)."""
     lo = [min(p[k] for p in nodes.values()) for k in range(3)]
     hi = [max(p[k] for p in nodes.values()) for k in range(3)]
-    tol = 1e-6 * math.dist(lo, hi)
-    fixed = sorted(n for n, p in nodes.items() if p[2] <= min(zs) + tol)
+    diag = math.dist(lo, hi)
+    tol = 1e-6 * diag
+    best = []
+    for k in range(3):
+        for plane in (lo[k], hi[k]):
+            on = [n for n, p in nodes.items() if abs(p[k] - plane) <= tol]
+            if len(on) > len(best):
+                best = on
+    return sorted(best), diag
+
+
+def deck(lines, nodes):
+    """The mesh plus the analysis: the nodes of fixed_face held."""
+    fixed, _ = fixed_face(nodes)
     out = list(lines) + ["*NSET, NSET=NODES, GENERATE", f"1, {max(nodes)}, 1", "*NSET, NSET=FIXED"]
     out += [", ".join(str(n) for n in fixed[i:i + 16]) for i in range(0, len(fixed), 16)]
     return "\n".join(out) + "\n" + ANALYSIS, len(fixed)
@@ -94,8 +110,8 @@ def main():
         i = args.index("--stage")
         stage = args[i + 1]
         del args[i:i + 2]
-    model = args[0] if args else "u_block"
-    options = args[1:] or ["--max-level", "1"]
+    model = args[0] if args else "fandisk"
+    options = args[1:] or ["--max-level", "2"]
     if not shutil.which("ccx"):
         print("SKIP: ccx (calculix-ccx) is not installed; run tools/bootstrap")
         return 77
@@ -107,7 +123,10 @@ def main():
         text, nfixed = deck(lines, nodes)
         code, log, umax = run_ccx(tmp, text)
         bad = "nonpositive jacobian" in log.lower() or "*error" in log.lower()
-        ok = code == 0 and not bad and umax is not None and math.isfinite(umax) and umax > 0
+        # A solid held on a face deflects under its own weight by far less than its size; a
+        # mechanism (held on a line) or a piece held nowhere moves by far more, or not at all.
+        diag = fixed_face(nodes)[1]
+        ok = (code == 0 and not bad and umax is not None and math.isfinite(umax) and 0 < umax < 1e-3 * diag)
         print(f"{model} ({stage} stage as written by the CLI): {count} C3D8, {len(nodes)} nodes, "
               f"{nfixed} fixed; ccx exit {code}, max |u| = {umax}: {'ok' if ok else 'FAILED'}")
         if not ok:

@@ -276,6 +276,31 @@ TEST(MeshWriters, AbaqusStructureAndSixteenIdsPerLine) {
   EXPECT_EQ(ids_per_level, (std::vector<int>{50, 50, 50}));
 }
 
+// CalculiX (and Abaqus) read at most 20 characters per *NODE field: coordinates whose
+// shortest exact form is longer (a fitted mesh's, such as 1.9347646037784005e-06) are
+// written in 20, and read back within 1e-13 relative.
+TEST(MeshWriters, AbaqusNodeFieldsFitTwentyCharacters) {
+  HexMesh m = Block(1, 1, 1);
+  const double awkward[] = {1.9347646037784005e-06, -1.3830343402621101e-300, 15.372906230827201,
+                            -0.12345678901234567, 123456789.12345678, 1e-320};
+  for (std::size_t i = 0; i < m.positions.size(); ++i) m.positions[i] = awkward[i % 6] * (1 + 1e-3 * i);
+  const auto l = Lines(WriteAbaqus(m));
+  ASSERT_GE(l.size(), 3 + m.NodeCount());
+  for (std::size_t v = 0; v < m.NodeCount(); ++v) {
+    std::istringstream row(l[3 + v]);
+    std::string tok;
+    std::getline(row, tok, ',');
+    EXPECT_EQ(std::stoul(tok), v + 1);
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_TRUE(std::getline(row, tok, ',')) << l[3 + v];
+      const std::string field = tok.substr(tok.find_first_not_of(' '));
+      EXPECT_LE(field.size(), 20u) << field;
+      const double x = m.positions[3 * v + k], y = std::strtod(field.c_str(), nullptr);
+      EXPECT_LE(std::fabs(y - x), 1e-13 * std::fabs(x) + 1e-300) << field << " for " << x;
+    }
+  }
+}
+
 TEST(MeshWriters, EmptyMeshIsWellFormed) {
   const HexMesh m;
   EXPECT_NE(WriteVtk(m).find("POINTS 0 double\nCELLS 0 0\nCELL_TYPES 0\n"),
