@@ -605,6 +605,51 @@ void Collect(State& s) {
   }
 }
 
+/** A core in more pieces than the solid has bodies lost its thinnest parts (thin walls
+ *  or necks that no cell straddles whole once the margin is taken): the grid and the core
+ *  are run again with one more element layer asked across the walls (--min-layers + 1),
+ *  and kept if the core has fewer pieces, with the warning min_layers_raised; otherwise
+ *  the given --min-layers is run again (the same result: the stages are deterministic).
+ *  Measured on 2026-12-24 at the defaults: scad_example001 45 pieces -> 1 (its final
+ *  mesh: distance to the STL 3.59 -> 0.28 %, volume -5.3 -> -0.0 %), u_block 5 -> 1; the
+ *  other public models are one piece per body and are not run again. */
+Status RetryFragmentedCore(State& s, const ProgressFn& progress) {
+  constexpr int kMostLayers = 6;
+  const std::size_t before = s.core_info.pieces;
+  const int given = s.options.min_layers;
+  if (before <= s.core_info.bodies || given >= kMostLayers) return Status::kOk;
+  auto rerun = [&](int layers) {
+    s.options.min_layers = layers;
+    Status r = Status::kOk;
+    for (Stage st : {Stage::kGrid, Stage::kCore}) {
+      const int i = static_cast<int>(st);
+      const double t0 = Now();
+      s.warnings[i].clear();
+      r = RunOne(s, st, progress);
+      s.seconds[i] += Now() - t0;
+      if (r != Status::kOk) break;
+      HexMesh& m = s.meshes[i];
+      if (m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
+    }
+    s.options.min_layers = given;
+    return r;
+  };
+  Status r = rerun(given + 1);
+  if (r == Status::kCancelled) return r;
+  if (r == Status::kOk && s.core_info.pieces < before) {
+    s.warnings[static_cast<int>(Stage::kGrid)].push_back(
+        {"min_layers_raised", "at --min-layers " + std::to_string(given) + " the core was " +
+                                  std::to_string(before) + " pieces for " + std::to_string(s.core_info.bodies) +
+                                  (s.core_info.bodies == 1 ? " body" : " bodies") +
+                                  " (thin parts lost); the grid was refined for " + std::to_string(given + 1) +
+                                  " element layers across the walls instead, and the core is " +
+                                  std::to_string(s.core_info.pieces) + (s.core_info.pieces == 1 ? " piece" : " pieces")});
+    return Status::kOk;
+  }
+  s.message.clear();
+  return rerun(given);
+}
+
 }  // namespace
 
 Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
@@ -631,6 +676,10 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
     if (s.status != Status::kOk) break;
     HexMesh& m = s.meshes[i];
     if (m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
+    if (st == Stage::kCore) {
+      s.status = RetryFragmentedCore(s, progress);
+      if (s.status != Status::kOk) break;
+    }
     s.done[i] = true;
     if (progress && !progress(st, 1)) s.status = Status::kCancelled;
   }

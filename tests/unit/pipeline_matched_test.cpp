@@ -439,6 +439,25 @@ std::vector<long> PiecesTried(const std::string& report) {
   return out;
 }
 
+// A core in more pieces than the solid has bodies is made again with one more element
+// layer asked across the walls: u_block's core at --min-layers 3 is 5 pieces (its thin
+// walls lose their middle cells to the margin), at 4 one piece; the run keeps that, says
+// so, and leaves the option as given.
+TEST(PipelineMatched, AFragmentedCoreIsMadeAgainWithOneMoreLayer) {
+  Pipeline p;
+  RunModel("u_block.stl", Stage::kCore, &p);
+  EXPECT_TRUE(Warned(p, "min_layers_raised"));
+  EXPECT_FALSE(Warned(p, "core_fragmented"));
+  EXPECT_EQ(mesh::ComponentCount(p.MeshOf(Stage::kCore)), 1u);
+  EXPECT_EQ(p.Options().min_layers, 3);
+  EXPECT_TRUE(p.Done(Stage::kCore));
+
+  // Without the retry's reason (one piece already), nothing is run again.
+  Pipeline q;
+  RunModel("sphere.stl", Stage::kCore, &q);
+  EXPECT_FALSE(Warned(q, "min_layers_raised"));
+}
+
 // Connectivity comes before folds: on fan the 0.3 and 0.2 margins split the thin blades off
 // the core (10 and 5 pieces, 0.2 with the fewest folds), 0.15 keeps it in one piece as the
 // margin-free core is; the search keeps 0.15, and the final mesh is one piece.
