@@ -143,12 +143,9 @@ int WriteGridDump(const CliArgs& c, const Pipeline& p, const CliIo& io) {
 
 /** Writes the requested outputs of a successful run; exit status. */
 int WriteOutputs(const CliArgs& c, const Pipeline& p, const CliIo& io) {
-  // A stage this build lacks falls back to the last one done, and a withdrawn mesh (the
-  // warning final_invalid) to the last stage before it that has one (the pipeline's
-  // warnings say so); the report's output_stage is the same stage.
-  Stage out = StageAvailable(c.stage, c.options) ? c.stage : p.LastDone();
-  while (out != Stage::kRead && p.MeshOf(out).HexCount() == 0 && out != Stage::kGrid)
-    out = static_cast<Stage>(static_cast<int>(out) - 1);
+  // A stage these options skip, or a withdrawn fitted mesh (warning final_invalid), falls
+  // back to the stage before it that has a mesh (the pipeline's warnings say so).
+  const Stage out = p.OutputStage(c.stage);
   io::MeshFormat f;
   io::FormatFromPath(c.output, &f);
   std::string error;

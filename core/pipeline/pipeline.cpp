@@ -368,16 +368,20 @@ Status RunCore(State& s, const ProgressFn& progress) {
   s.searched_match.reset();
   s.core_info.margin = margins[0];
   std::size_t best_folds = 0, best_pieces = 0;
-  // Pieces of the core with no margin (the cells the winding number calls inside, made
-  // manifold): what a margin must not split further.
-  std::size_t plain_pieces = 0;
-  if (margins.size() > 1) {
-    mesh::CoreOptions plain = co;
-    plain.margin = 0;
-    plain.visible_normals = false;
-    const mesh::CoreResult c0 = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, plain);
-    if (c0.status == Status::kOk) plain_pieces = mesh::ComponentCount(c0.mesh);
+  // The core with no margin (the cells the winding number calls inside, made manifold):
+  // its pieces are what a margin must not split further, and on an open surface whether
+  // the winding number decided the inside is judged on it (below). Made once, only when
+  // one of them asks for it.
+  std::unique_ptr<mesh::CoreStats> plain;
+  if (matching && (margins.size() > 1 || s.stats.open_edges > 0)) {
+    mesh::CoreOptions po = co;
+    po.margin = 0;
+    po.visible_normals = false;
+    const mesh::CoreResult c0 = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, po);
+    if (c0.status == Status::kOk)
+      plain = std::make_unique<mesh::CoreStats>(mesh::MeasureCore(c0.mesh, s.surface, s.stats.volume));
   }
+  const std::size_t plain_pieces = plain ? plain->pieces : 0;
   // The given margin left no cell (a part about two cells thick): the smaller ones may.
   bool given_empty = false;
   const double span = 0.5 / static_cast<double>(margins.size());
@@ -473,14 +477,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     // That is judged on the cells it calls inside, before the margin and the visibility
     // cleanup thin them: those split thin parts off closed surfaces too (open_teapot's
     // core at the 0.3 margin is 5 pieces, without it 1).
-    mesh::CoreStats decided = cs;
-    if (matching) {
-      mesh::CoreOptions plain = co;
-      plain.margin = 0;
-      plain.visible_normals = false;
-      const mesh::CoreResult c0 = mesh::ExtractCore(s.meshes[2], cells, *s.bvh, plain);
-      if (c0.status == Status::kOk) decided = mesh::MeasureCore(c0.mesh, s.surface, s.stats.volume);
-    }
+    const mesh::CoreStats decided = plain ? *plain : cs;
     if (mesh::Fragmented(decided)) {
       s.message = s.name + ": " + mesh::OpenSurfaceRejection(decided, s.stats.open_edges);
       return Status::kInvalidStl;
@@ -605,6 +602,19 @@ void Collect(State& s) {
   }
 }
 
+/** Runs stage st (RunOne) with its warnings cleared and its quality summarised; adds the
+ *  seconds it took to s.seconds. The run loop and the fragmented-core retry both use it. */
+Status RunStage(State& s, Stage st, const ProgressFn& progress) {
+  const int i = static_cast<int>(st);
+  const double t0 = Now();
+  s.warnings[i].clear();
+  const Status r = RunOne(s, st, progress);
+  s.seconds[i] += Now() - t0;
+  HexMesh& m = s.meshes[i];
+  if (r == Status::kOk && m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
+  return r;
+}
+
 /** A core in more pieces than the solid has bodies lost its thinnest parts (thin walls
  *  or necks that no cell straddles whole once the margin is taken): the grid and the core
  *  are run again with one more element layer asked across the walls (--min-layers + 1),
@@ -620,17 +630,8 @@ Status RetryFragmentedCore(State& s, const ProgressFn& progress) {
   if (before <= s.core_info.bodies || given >= kMostLayers) return Status::kOk;
   auto rerun = [&](int layers) {
     s.options.min_layers = layers;
-    Status r = Status::kOk;
-    for (Stage st : {Stage::kGrid, Stage::kCore}) {
-      const int i = static_cast<int>(st);
-      const double t0 = Now();
-      s.warnings[i].clear();
-      r = RunOne(s, st, progress);
-      s.seconds[i] += Now() - t0;
-      if (r != Status::kOk) break;
-      HexMesh& m = s.meshes[i];
-      if (m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
-    }
+    Status r = RunStage(s, Stage::kGrid, progress);
+    if (r == Status::kOk) r = RunStage(s, Stage::kCore, progress);
     s.options.min_layers = given;
     return r;
   };
@@ -669,13 +670,9 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
       s.status = Status::kCancelled;
       break;
     }
-    double t0 = Now();
-    s.warnings[i].clear();
-    s.status = RunOne(s, st, progress);
-    s.seconds[i] = Now() - t0;
+    s.seconds[i] = 0;
+    s.status = RunStage(s, st, progress);
     if (s.status != Status::kOk) break;
-    HexMesh& m = s.meshes[i];
-    if (m.HexCount() > 0) s.quality[i] = quality::Summarize(m, &m.quality);
     if (st == Stage::kCore) {
       s.status = RetryFragmentedCore(s, progress);
       if (s.status != Status::kOk) break;
@@ -694,9 +691,10 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
   const int fi = static_cast<int>(Stage::kFinal);
   if (s.status == Status::kOk && s.done[fi] && s.quality[fi].hexes > 0 &&
       s.quality[fi].min_scaled_jacobian < kTargetScaledJacobian) {
-    // Histogram bins of 0.1 over [-1, 1]: the first 13 lie below 0.3.
+    // Histogram bins of 0.1 over [-1, 1]: those below the target.
+    const int bins = static_cast<int>(std::lround((kTargetScaledJacobian + 1) / 0.1));
     std::size_t below = 0;
-    for (int b = 0; b < 13; ++b) below += s.quality[fi].sj_histogram[b];
+    for (int b = 0; b < bins; ++b) below += s.quality[fi].sj_histogram[b];
     char worst[32];
     std::snprintf(worst, sizeof worst, "%.3f", s.quality[fi].min_scaled_jacobian);
     s.all_warnings.push_back(
@@ -707,6 +705,18 @@ Status Pipeline::RunTo(Stage last, const ProgressFn& progress) {
              "the cost of boundary nodes left off the STL"});
   }
   return s.status;
+}
+
+int OutputStage(const State& s, Stage upto) {
+  int last = -1;
+  for (int i = 0; i <= static_cast<int>(upto) && i < kStageCount; ++i)
+    if (s.done[i] && s.meshes[i].HexCount() > 0) last = i;
+  return last;
+}
+
+Stage Pipeline::OutputStage(Stage upto) const {
+  const int i = pipeline::OutputStage(*s_, upto);
+  return i >= 0 ? static_cast<Stage>(i) : Stage::kGrid;
 }
 
 Stage Pipeline::LastDone() const {

@@ -69,6 +69,11 @@ class Pipeline {
 
   /// The last stage with a current result (kRead right after Load).
   Stage LastDone() const;
+  /// The stage whose mesh a run up to `upto` hands out (the report's output_stage when
+  /// upto is kFinal): the last one up to it that is done and has hexes, so a stage these
+  /// options skip or a withdrawn fitted mesh (warning final_invalid) falls back to the one
+  /// before; kGrid when none has.
+  Stage OutputStage(Stage upto) const;
 
   /// Status and message of the last Load/RunTo.
   Status LastStatus() const;

@@ -287,9 +287,7 @@ std::string ReportJson(const Pipeline::State& s) {
   WriteMatching(w, s);
   WriteFinalInfo(w, s);
   WriteStageQuality(w, s);
-  int last = -1;
-  for (int i = 0; i < kStageCount; ++i)
-    if (s.done[i] && s.meshes[i].HexCount() > 0) last = i;
+  const int last = OutputStage(s, Stage::kFinal);
   w.Key("output_stage");
   if (last >= 0) {
     w.String(StageName(static_cast<Stage>(last)));

@@ -90,5 +90,9 @@ struct Pipeline::State {
 
 /// The report JSON of the current state (README documents the fields).
 std::string ReportJson(const Pipeline::State& s);
+/** The stage whose mesh a run up to `upto` hands out: the last one up to it that is done
+ *  and has hexes (a stage this build or these options skip, or a withdrawn fitted mesh,
+ *  falls back to the one before); -1 when there is none. */
+int OutputStage(const Pipeline::State& s, Stage upto);
 
 }  // namespace hex::pipeline

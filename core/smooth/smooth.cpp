@@ -924,14 +924,14 @@ std::vector<uint8_t> WithinRings(const Work& w, const std::vector<uint8_t>& seed
   return in;
 }
 
-/** Boundary nodes touching a boundary quad they are not on (Touches at tol). */
-std::vector<uint32_t> ContactNodes(const Work& w, double tol = kContactTol) {
+/** Boundary nodes touching a boundary quad they are not on (Touches at kContactTol). */
+std::vector<uint32_t> ContactNodes(const Work& w, const QuadGrid& g) {
   std::vector<uint32_t> out;
-  const QuadGrid g = BuildQuadGrid(w);
   for (uint32_t v = 0; v < w.on_boundary.size(); ++v)
-    if (w.on_boundary[v] && Touches(w, g, v, NodePos(w, v), tol)) out.push_back(v);
+    if (w.on_boundary[v] && Touches(w, g, v, NodePos(w, v), kContactTol)) out.push_back(v);
   return out;
 }
+std::vector<uint32_t> ContactNodes(const Work& w) { return ContactNodes(w, BuildQuadGrid(w)); }
 
 /** True for a node the staged fit has not yet put on its target. */
 bool Pending(const Work& w, uint32_t v) { return !w.pending.empty() && w.pending[v]; }
@@ -1542,15 +1542,17 @@ void Output(const Work& w, const HexMesh& m, const mesh::NodeConstraints& c, Imp
     r->stats.max_off_target = std::max(r->stats.max_off_target, gap);
     if (l > 0) r->stats.max_off_target_rel = std::max(r->stats.max_off_target_rel, gap / l);
   }
-  r->stats.contacts_after = ContactNodes(w).size();
-  if (r->stats.contacts_after > 0) {
-    const std::vector<uint32_t> exact = ContactNodes(w, kExactContactTol);
-    r->stats.contacts_exact = exact.size();
-    for (uint32_t v : exact)
-      for (int d = 0; d < 3; ++d) {
-        r->stats.contacts_exact_box.min[d] = std::min(r->stats.contacts_exact_box.min[d], NodePos(w, v)[d]);
-        r->stats.contacts_exact_box.max[d] = std::max(r->stats.contacts_exact_box.max[d], NodePos(w, v)[d]);
-      }
+  const QuadGrid g = BuildQuadGrid(w);
+  const std::vector<uint32_t> contacts = ContactNodes(w, g);
+  r->stats.contacts_after = contacts.size();
+  // The exact ones are among them (Touches at a smaller reach touches at a larger one).
+  for (uint32_t v : contacts) {
+    if (!Touches(w, g, v, NodePos(w, v), kExactContactTol)) continue;
+    ++r->stats.contacts_exact;
+    for (int d = 0; d < 3; ++d) {
+      r->stats.contacts_exact_box.min[d] = std::min(r->stats.contacts_exact_box.min[d], NodePos(w, v)[d]);
+      r->stats.contacts_exact_box.max[d] = std::max(r->stats.contacts_exact_box.max[d], NodePos(w, v)[d]);
+    }
   }
   r->stats.inverted_after = 0;
   r->stats.min_sj_after = w.sj.empty() ? 0 : kInf;
