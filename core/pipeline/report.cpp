@@ -109,7 +109,7 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("wrap_hexes").Int(f.wrap_hexes);
   w.Key("three_on_curve_hexes").Int(f.three_on_curve_hexes);
   w.Key("topology_ops").Int(f.topology_ops);
-  w.Key("split_hexes").Int(f.split_hexes);
+  w.Key("curve_pillow_hexes").Int(f.curve_pillow_hexes);
   w.Key("pillow_hexes").Int(f.pillow_hexes);
   w.Key("fit_retracted").Int(f.fit_retracted);
   w.Key("fit_moves").Int(f.fit_moves);

@@ -954,7 +954,7 @@ void MarkPending(Work& w, uint32_t v, const Vec3& t, const CurvePos& cp) {
 
 /** A buffer hex as matching built it: corners 0-3 free (the core quad), 4-7 over them (on
  * the STL when constrained). The hexes a topological repair added keep the origin but not
- * always this layout: SplitThreeOnCurve's side hexes stand across the layer, with
+ * always this layout: PillowSheet's slabs on side faces stand across the layer, with
  * boundary nodes among 0-3. */
 bool BufferLayout(const Work& w, uint32_t h) {
   const HexMesh& m = *w.m;
@@ -1770,7 +1770,7 @@ bool RunPhases(Work& w, const ImproveOptions& o, const FractionFn& progress) {
   if (!Untangle(w, o, progress)) return false;
   // What untangling on the constraints could not undo: pulled off the STL, then back.
   // (Not on a resumed result, the rerun after a topological repair: there pulling back the
-  // poor hexes around the split ones left u_block's rerun with 4 inverted elements.)
+  // poor hexes around the changed ones left u_block's rerun with 4 inverted elements.)
   const double below = o.resume ? kFoldSj : std::max(kFoldSj, o.retract_below);
   if (o.staged_fit && std::any_of(w.sj.begin(), w.sj.end(), [&](double q) { return q <= below; })) {
     w.stats->fit_retracted += RetractFolded(w, o.fit_depth, {}, below);
@@ -1909,7 +1909,7 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   b.wrap_hexes = a.wrap_hexes;
   b.three_on_curve_hexes = a.three_on_curve_hexes;
   b.topology_ops = a.topology_ops;
-  b.split_hexes = a.split_hexes;
+  b.curve_pillow_hexes = a.curve_pillow_hexes;
   b.fit_first = a.fit_first;
   b.contact_guard = a.contact_guard;
   r2->warnings.insert(r2->warnings.begin(), r->warnings.begin(), r->warnings.end());
@@ -1974,29 +1974,75 @@ bool RepairBetter(const ImproveResult& r, const ImproveResult& r2, std::string* 
          b.condition_in_1_2_fraction >= a.condition_in_1_2_fraction;
 }
 
-/** The insertion at three-on-curve faces (SplitThreeOnCurve), smoothed again from the result
- * (ImproveOptions::resume); kept only if RepairBetter. */
-void SplitAtCurves(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
-                   const ImproveOptions& o, const std::vector<uint32_t>& hexes, ImproveResult* r) {
-  PillowResult p = SplitThreeOnCurve(r->mesh, r->constraints, f, hexes, o.split_shrink);
-  if (p.status != Status::kOk || p.added_hexes == 0) return;
-  ImproveResult r2 = RerunAfterRepair(p, s, f, bvh, o, *r);
-  const std::size_t split = p.added_hexes / 5;
-  std::string what = std::to_string(split) +
-                     " boundary hexes with three face nodes on one CL split by insertion (" +
-                     std::to_string(p.added_hexes) + " hexes added)";
-  const bool better = RepairBetter(*r, r2, &what);
-  if (!better) {
-    r->warnings.push_back({"curve_split_rejected", what + "; not kept"});
-    return;
-  }
-  KeepRepair(r, &r2, {"curve_split", what});
-  r->stats.split_hexes = split;
-  r->stats.topology_ops += 1;
+/** Elements of r below the repair threshold (ImproveOptions::repair_below_sj). */
+std::size_t CountBelow(const HexMesh& m, double below) {
+  std::vector<float> sj;
+  quality::Summarize(m, &sj);
+  return static_cast<std::size_t>(std::count_if(sj.begin(), sj.end(), [&](float q) { return q < below; }));
 }
 
-/** Topological repair: counts the paper's two patterns, then (repair_topology) the insertion
- * at three-on-curve faces and (pillow_patches) a pillow under the patches of the patterns,
+/** The local pillow at three-on-curve faces (CurvePillowRegions, PillowSheet): each region
+ * that makes a valid sheet on its own is pillowed, all in one mesh, smoothed again from the
+ * result (RerunAfterRepair). Kept when it leaves no more inverted elements, a minimum scaled
+ * Jacobian at least as high, and fewer elements below repair_below_sj: a pillow trades some
+ * mean quality (its new hexes are thin slabs at first) for fewer poor elements, so the
+ * mean and the condition share are reported, not required (RepairBetter would refuse it on
+ * every model measured, README "Quality stage"). */
+void PillowAtCurves(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
+                    const ImproveOptions& o, const std::vector<uint32_t>& hexes, ImproveResult* r) {
+  const std::vector<std::vector<uint32_t>> regions =
+      CurvePillowRegions(r->mesh, r->constraints, f, hexes, o.curve_pillow_rings);
+  Projector proj(s, f, bvh);
+  const PatchPointFn onto = [&proj](uint32_t patch, const Vec3& x, Vec3* out) {
+    Vec3 normal;
+    return proj.OnPatch(patch, x, out, &normal);
+  };
+  std::vector<uint32_t> region;
+  std::size_t used = 0, refused = 0;
+  std::string why;
+  for (const std::vector<uint32_t>& one : regions) {
+    const PillowResult t = PillowSheet(r->mesh, r->constraints, one, o.curve_pillow_shrink, onto);
+    if (t.status != Status::kOk) {
+      if (why.empty()) why = t.message;
+      ++refused;
+      continue;
+    }
+    region.insert(region.end(), one.begin(), one.end());
+    ++used;
+  }
+  std::string what = std::to_string(used) + " of " + std::to_string(regions.size()) +
+                     " regions around boundary faces with three nodes on one CL pillowed";
+  if (refused) what += " (the first refused: " + why + ")";
+  if (region.empty()) {
+    r->warnings.push_back({"curve_pillow_rejected", what});
+    return;
+  }
+  std::sort(region.begin(), region.end());
+  const PillowResult p = PillowSheet(r->mesh, r->constraints, region, o.curve_pillow_shrink, onto);
+  if (p.status != Status::kOk) {
+    r->warnings.push_back({"curve_pillow_rejected", what + "; together: " + p.message});
+    return;
+  }
+  ImproveResult r2 = RerunAfterRepair(p, s, f, bvh, o, *r);
+  const std::size_t below = CountBelow(r->mesh, o.repair_below_sj);
+  const std::size_t below2 = r2.status == Status::kOk ? CountBelow(r2.mesh, o.repair_below_sj) : below;
+  what += ", " + std::to_string(region.size()) + " faces, " + std::to_string(p.added_hexes) +
+          " hexes added; elements below scaled Jacobian " + std::to_string(o.repair_below_sj) + " " +
+          std::to_string(below) + " -> " + std::to_string(below2);
+  RepairBetter(*r, r2, &what);  // only for its figures
+  const bool better = r2.status == Status::kOk && r2.stats.inverted_after <= r->stats.inverted_after &&
+                      r2.stats.min_sj_after >= r->stats.min_sj_after && below2 < below;
+  if (!better) {
+    r->warnings.push_back({"curve_pillow_rejected", what + "; not kept"});
+    return;
+  }
+  KeepRepair(r, &r2, {"curve_pillow", what});
+  r->stats.curve_pillow_hexes = p.added_hexes;
+  r->stats.topology_ops += used;
+}
+
+/** Topological repair: counts the paper's two patterns, then (repair_topology) the local
+ * pillow at three-on-curve faces and (pillow_patches) a pillow under the patches of the patterns,
  * each smoothed again from the result and kept only if RepairBetter. */
 void RepairTopology(const Surface& s, const features::Features& f, const geometry::Bvh& bvh,
                     const ImproveOptions& o, ImproveResult* r) {
@@ -2005,8 +2051,8 @@ void RepairTopology(const Surface& s, const features::Features& f, const geometr
   r->stats.three_on_curve_hexes = d.three_on_curve_hexes.size();
   if (!o.repair_topology) return;  // the patterns are still counted for the report
   if (!d.three_on_curve_hexes.empty()) {
-    SplitAtCurves(s, f, bvh, o, d.three_on_curve_hexes, r);
-    if (r->stats.split_hexes > 0) d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
+    PillowAtCurves(s, f, bvh, o, d.three_on_curve_hexes, r);
+    if (r->stats.curve_pillow_hexes > 0) d = FindFeatureDefects(r->mesh, r->constraints, f, o.repair_below_sj);
   }
   if (!o.pillow_patches || d.patches.empty()) return;
   const std::vector<uint32_t> region =

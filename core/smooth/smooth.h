@@ -21,8 +21,8 @@
 //     same monotone acceptance rule; then, next to hexes above condition 2, a descent on
 //     their excess (sum of max(0, corner condition - 2)), which never adds such a hex and
 //     keeps every hex at SJ >= min(its SJ, 0.5);
-//  4. topological repair (topology.h): insertion at boundary faces with three nodes on one
-//     CL, then pillowing under SF patches, each kept only if it improves the result.
+//  4. topological repair (topology.h): a local pillow around boundary faces with three nodes
+//     on one CL, then pillowing under SF patches, each kept only if it improves the result.
 // Surface nodes are re-projected onto their SF patch (patch-restricted closest point),
 // curve nodes move along their polyline by arc length, corners stay fixed. A CL edge with
 // sin(theta) < release_sin (theta: the solid's interior angle there, acute) releases the
@@ -53,21 +53,21 @@ struct ImproveOptions {
   double sj_target = 0.8;
   double condition_target = 1.8;
   /// Topological repair (core/smooth/topology.h): elements below repair_below_sj with three
-  /// face nodes on one CL are split by insertion; with pillow_patches, elements with two
-  /// boundary faces at a CL or three face nodes on one CL also get a pillow layer under
-  /// their SF patch (copies pillow_depth x the edge length inward); each kept only if it helps.
-  /// (The pipeline sets it from --topology-repair, 0 by default: the insertion was kept on
-  /// none of the 19 public models. Off, the two patterns are still counted in the stats.)
+  /// face nodes on one CL get a local pillow (PillowSheet around CurvePillowRegions grown
+  /// curve_pillow_rings rings, copies curve_pillow_shrink of the local edge length in); with
+  /// pillow_patches, elements with two boundary faces at a CL or three face nodes on one CL
+  /// also get a pillow layer under their SF patch (copies pillow_depth x the edge length
+  /// inward); each kept only if it helps. (The pipeline sets it from --topology-repair, 0 by
+  /// default, README "Quality stage". Off, the two patterns are still counted in the stats.)
   bool repair_topology = true;
   double repair_below_sj = 0.3;
   double pillow_depth = 0.3;
-  /// The pillow under whole SF patches (after the insertion). Off by default: on the public
+  /// The pillow under whole SF patches (after the local one). Off by default: on the public
   /// models it measured (fandisk, u_block, blobby, dragknob) it was never kept, and trying
   /// it costs a second full pass over the mesh.
   bool pillow_patches = false;
-  /// Insertion at three-on-curve faces (SplitThreeOnCurve): how far the copies go towards
-  /// the hex (and face) centre.
-  double split_shrink = 0.4;
+  int curve_pillow_rings = 1;
+  double curve_pillow_shrink = 0.5;
   /// Staged fit (before untangling): the outer nodes of inverted buffer hexes are pulled
   /// back to fit_depth x the local edge length above their core node, then move towards
   /// their target on the STL in fractions (1, 1/2, ... 1/64), a trial taken only if every
@@ -149,9 +149,9 @@ struct ImproveStats {
   std::size_t projected_nodes = 0;  ///< constrained nodes snapped onto their target at start
   std::size_t wrap_hexes = 0;       ///< elements with two boundary faces at a CL (below the repair SJ)
   std::size_t three_on_curve_hexes = 0;  ///< elements with three face nodes on one CL (same)
-  std::size_t topology_ops = 0;     ///< kept topological operations (insertion, pillow)
-  std::size_t split_hexes = 0;      ///< three-on-curve hexes split by the kept insertion
-  std::size_t pillow_hexes = 0;     ///< hexes the kept pillow added
+  std::size_t topology_ops = 0;     ///< kept topological operations (local pillow regions, patches)
+  std::size_t curve_pillow_hexes = 0;  ///< hexes the kept local pillow at three-on-curve faces added
+  std::size_t pillow_hexes = 0;     ///< hexes the kept pillow under SF patches added
   double min_sj_before = 0, min_sj_after = 0;
   std::size_t fit_retracted = 0;     ///< outer nodes the staged fit pulled back off the STL
   std::size_t fit_moves = 0;         ///< accepted fit moves (towards the targets)

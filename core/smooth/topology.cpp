@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 
 #include "core/geometry/vec3.h"
 #include "core/mesh/hex_topology.h"
@@ -285,142 +286,399 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
 
 namespace {
 
-/** The boundary face of h with three consecutive nodes on one curve and the fourth on a
- *  patch, when h has exactly one boundary face: (face index into faces, patch); else -1. */
-std::pair<int64_t, int64_t> SplittableFace(const std::vector<BoundaryFace>& faces, std::size_t i,
-                                           std::size_t j, const CurveIndex& ci,
-                                           const mesh::NodeConstraints& c) {
-  if (j - i != 1) return {-1, -1};
-  const uint32_t* n = faces[i].nodes;
-  for (int r = 0; r < 4; ++r) {
-    const uint32_t fourth = n[(r + 3) % 4];
-    if (c.kind[fourth] != static_cast<uint8_t>(NodeKind::kSurface)) continue;
-    if (ShareCurve(ci, c, {n[r], n[(r + 1) % 4], n[(r + 2) % 4]}))
-      return {static_cast<int64_t>(i), static_cast<int64_t>(c.id[fourth])};
-  }
-  return {-1, -1};
-}
+/** PillowSheet: the copies' steps are halved until every hex it changes is at its floor
+ *  (kSheetStartSj, or its own scaled Jacobian for a hex of S already below it), at most
+ *  kSheetHalvings times, then grown back (doubled while that holds) kSheetGrowPasses times. */
+constexpr double kSheetStartSj = 0.1;
+constexpr int kSheetHalvings = 16;
+constexpr int kSheetGrowPasses = 16;
+/** CurvePillowRegions: passes that fill a pinched region. */
+constexpr int kFillPasses = 4;
 
-/** Signed volume sign of the hex `h` (corner indices into `y`) from the sum of its corner
- * determinants. */
-bool PositiveHex(const std::array<Vec3, 16>& y, const std::array<int, 8>& h) {
-  double s = 0;
-  for (int k = 0; k < 8; ++k) {
-    const int* nb = mesh::kCornerNeighbors[k];
-    const Vec3& p = y[h[k]];
-    s += Dot(Sub(y[h[nb[0]]], p), Cross(Sub(y[h[nb[1]]], p), Sub(y[h[nb[2]]], p)));
-  }
-  return s > 0;
+/** Sorted node key of a quad. */
+std::array<uint32_t, 4> QuadKey(const uint32_t* n) {
+  std::array<uint32_t, 4> k{n[0], n[1], n[2], n[3]};
+  std::sort(k.begin(), k.end());
+  return k;
 }
-
-double SplitSj(const std::array<Vec3, 16>& y, const std::array<int, 8>& h) {
-  quality::HexPoints p;
-  for (int k = 0; k < 8; ++k) p[k] = y[h[k]];
-  return quality::ScaledJacobian(p);
-}
-
-/** A split whose worst part is at or below this is not made. */
-constexpr double kSplitMinSj = 1e-3;
-constexpr double kHuge = 1e300;
 
 }  // namespace
 
-PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
-                               const features::Features& f, const std::vector<uint32_t>& hexes,
-                               double shrink) {
+/** Puts copy `cv` of node v at step along dir, on its patch by the projection's change (a
+ *  node the fit left off the STL keeps its gap). */
+void PlaceSheetCopy(const HexMesh& m, uint32_t v, double step, const Vec3& dir, int64_t patch,
+                    bool on_surface, const PatchPointFn& onto, uint32_t cv, HexMesh* out) {
+  const Vec3 p = Pos(m, v);
+  Vec3 x{p[0] + step * dir[0], p[1] + step * dir[1], p[2] + step * dir[2]};
+  Vec3 px, pp;
+  if (onto && on_surface && onto(static_cast<uint32_t>(patch), x, &px) &&
+      onto(static_cast<uint32_t>(patch), p, &pp))
+    x = Vec3{px[0] + p[0] - pp[0], px[1] + p[1] - pp[1], px[2] + p[2] - pp[2]};
+  for (int a = 0; a < 3; ++a) out->positions[3 * cv + a] = x[a];
+}
+
+/** After a valid placement: each copy, in turn, tries to double its step (up to its first
+ *  one), kept when every hex at it stays at its floor; kSheetGrowPasses passes. */
+template <class Floor>
+void GrowSheetSteps(const HexMesh& m, const std::vector<uint32_t>& copies, const std::vector<uint32_t>& copy,
+                    const std::vector<Vec3>& dir, const std::vector<int64_t>& patch,
+                    const std::vector<uint8_t>& on_surface, const PatchPointFn& onto,
+                    const std::vector<std::vector<uint32_t>>& touched_of, const Floor& floor_of,
+                    const std::vector<double>& full, std::vector<double>* step, HexMesh* out) {
+  for (int pass = 0; pass < kSheetGrowPasses; ++pass) {
+    bool grew = false;
+    for (uint32_t v : copies) {
+      if ((*step)[v] >= full[v]) continue;
+      const double was = (*step)[v], to = std::min(full[v], 2 * was);
+      PlaceSheetCopy(m, v, to, dir[v], patch[v], on_surface[v] != 0, onto, copy[v], out);
+      bool ok = true;
+      for (uint32_t h : touched_of[copy[v]]) ok = ok && HexSj(*out, h) >= floor_of(h);
+      if (ok) {
+        (*step)[v] = to;
+        grew = true;
+      } else {
+        PlaceSheetCopy(m, v, was, dir[v], patch[v], on_surface[v] != 0, onto, copy[v], out);
+      }
+    }
+    if (!grew) break;
+  }
+}
+
+PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
+                         const std::vector<uint32_t>& region, double shrink, const PatchPointFn& onto) {
   PillowResult r;
   if (c.size() != m.NodeCount()) {
     r.status = Status::kInvalidOption;
-    r.message = "split: constraint table size differs from the node count";
+    r.message = "pillow sheet: constraint table size differs from the node count";
     return r;
   }
-  const CurveIndex ci = BuildCurveIndex(f);
   const std::vector<BoundaryFace> faces = BoundaryFaces(m);
-  std::vector<uint8_t> wanted(m.HexCount(), 0);
-  for (uint32_t h : hexes)
-    if (h < m.HexCount()) wanted[h] = 1;
+  const std::size_t n = m.NodeCount();
+  std::vector<uint8_t> in_region(faces.size(), 0), in_s(m.HexCount(), 0), on_surface(n, 0);
+  std::vector<uint32_t> boundary_faces_of(m.HexCount(), 0);
+  for (const BoundaryFace& bf : faces) {
+    ++boundary_faces_of[bf.hex];
+    for (uint32_t v : bf.nodes) on_surface[v] = 1;
+  }
+  for (uint32_t fi : region) {
+    if (fi >= faces.size()) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: face " + std::to_string(fi) + " of " + std::to_string(faces.size());
+      return r;
+    }
+    if (boundary_faces_of[faces[fi].hex] != 1) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: the hex under face " + std::to_string(fi) + " has " +
+                  std::to_string(boundary_faces_of[faces[fi].hex]) + " boundary faces";
+      return r;
+    }
+    in_region[fi] = 1;
+    in_s[faces[fi].hex] = 1;
+  }
+  // F: the faces of the shrink set S (the hexes under the region) that S shares with a hex
+  // outside it, oriented outward from S.
+  std::vector<std::pair<std::array<uint32_t, 4>, uint32_t>> keys;  // S faces: key, 6h + f
+  for (uint32_t h = 0; h < m.HexCount(); ++h)
+    if (in_s[h])
+      for (int fc = 0; fc < 6; ++fc) {
+        uint32_t q[4];
+        for (int k = 0; k < 4; ++k) q[k] = m.hexes[8 * h + mesh::kHexFaces[fc][k]];
+        keys.push_back({QuadKey(q), 6 * h + fc});
+      }
+  std::sort(keys.begin(), keys.end());
+  std::vector<std::array<uint32_t, 4>> region_keys;
+  for (uint32_t fi : region) region_keys.push_back(QuadKey(faces[fi].nodes));
+  std::sort(region_keys.begin(), region_keys.end());
+  std::vector<std::array<uint32_t, 4>> sheet;  // F faces, nodes outward from S
+  std::vector<uint32_t> sheet_hex;
+  for (std::size_t i = 0; i < keys.size();) {
+    std::size_t j = i;
+    while (j < keys.size() && keys[j].first == keys[i].first) ++j;
+    if (j - i == 1 && !std::binary_search(region_keys.begin(), region_keys.end(), keys[i].first)) {
+      const uint32_t h = keys[i].second / 6, fc = keys[i].second % 6;
+      std::array<uint32_t, 4> q;
+      for (int k = 0; k < 4; ++k) q[k] = m.hexes[8 * h + mesh::kHexFaces[fc][k]];
+      sheet.push_back(q);
+      sheet_hex.push_back(h);
+    }
+    i = j;
+  }
+  // The sheet must be a 2-manifold whose border lies on the boundary: each of its edges in
+  // two of its faces, or in one when both ends are boundary nodes (the sheet meets the
+  // surface there).
+  std::vector<std::pair<uint32_t, uint32_t>> edges;
+  for (const auto& q : sheet)
+    for (int k = 0; k < 4; ++k) edges.push_back(std::minmax(q[k], q[(k + 1) % 4]));
+  std::sort(edges.begin(), edges.end());
+  for (std::size_t i = 0; i < edges.size();) {
+    std::size_t j = i;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    const bool border = on_surface[edges[i].first] && on_surface[edges[i].second];
+    if (j - i > 2 || (j - i == 1 && !border)) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: edge " + std::to_string(edges[i].first) + "-" +
+                  std::to_string(edges[i].second) + " is on " + std::to_string(j - i) +
+                  " faces of the sheet";
+      return r;
+    }
+    i = j;
+  }
+  // Where the copies go: into S along the sheet's mean normal at the node (its faces'
+  // (r - p) x (s - q), area-weighted, reversed), `shrink` of the mean length of the S edges
+  // at the node; halved at the nodes of a hex the placement leaves below kSheetStartSj
+  // (new or in S), up to kSheetHalvings times. Boundary nodes get the SF patch of the region
+  // faces at them.
+  std::vector<uint32_t> copy(n, UINT32_MAX);
+  std::vector<Vec3> dir(n, Vec3{0, 0, 0});
+  // Unit corner normals of the sheet faces, into S: (prev - v) x (next - v) for a face
+  // counter-clockwise seen from outside S.
+  auto corner_normal = [&](const std::array<uint32_t, 4>& q, int k) {
+    const Vec3 p = Pos(m, q[k]);
+    return Unit(Cross(Sub(Pos(m, q[(k + 3) % 4]), p), Sub(Pos(m, q[(k + 1) % 4]), p)));
+  };
+  for (const auto& q : sheet)
+    for (int k = 0; k < 4; ++k) {
+      copy[q[k]] = 0;
+      const Vec3 nc = corner_normal(q, k);
+      for (int a = 0; a < 3; ++a) dir[q[k]][a] += nc[a];
+    }
+  // Then the direction is turned towards the corner normal it makes the smallest angle
+  // with, in shrinking steps (subgradient ascent on the smallest cosine): it leans into
+  // every face at the node where some direction does.
+  std::vector<std::vector<Vec3>> normals_at(n);
+  for (const auto& q : sheet)
+    for (int k = 0; k < 4; ++k) normals_at[q[k]].push_back(corner_normal(q, k));
+  // Boundary nodes: their copies stay on the surface, so the corner normals are taken in
+  // the tangent plane of the region faces at the node (their mean normal removed).
+  std::vector<Vec3> face_normal(n, Vec3{0, 0, 0});
+  for (uint32_t fi : region) {
+    const uint32_t* q = faces[fi].nodes;
+    const Vec3 nf = Unit(Cross(Sub(Pos(m, q[2]), Pos(m, q[0])), Sub(Pos(m, q[3]), Pos(m, q[1]))));
+    for (int k = 0; k < 4; ++k) face_normal[q[k]] = geometry::Vec3{face_normal[q[k]][0] + nf[0], face_normal[q[k]][1] + nf[1], face_normal[q[k]][2] + nf[2]};
+  }
+  auto tangent = [&](uint32_t v, Vec3 x) {
+    if (!on_surface[v]) return x;
+    const Vec3 t = Unit(face_normal[v]);
+    const double a = Dot(x, t);
+    return Unit(Vec3{x[0] - a * t[0], x[1] - a * t[1], x[2] - a * t[2]});
+  };
+  for (uint32_t v = 0; v < n; ++v) {
+    if (normals_at[v].empty()) continue;
+    for (Vec3& nc : normals_at[v]) nc = tangent(v, nc);
+    dir[v] = tangent(v, dir[v]);
+    Vec3 d = Unit(dir[v]), best = d;
+    double best_cos = -2, eta = 0.5;
+    for (int it = 0; it < 64; ++it, eta *= 0.93) {
+      double worst = 2;
+      Vec3 w{0, 0, 0};
+      for (const Vec3& nc : normals_at[v]) {
+        const double cs = Dot(nc, d);
+        if (cs < worst) worst = cs, w = nc;
+      }
+      if (worst > best_cos) best_cos = worst, best = d;
+      d = tangent(v, Unit(Vec3{d[0] + eta * w[0], d[1] + eta * w[1], d[2] + eta * w[2]}));
+    }
+    dir[v] = best;
+  }
+  std::vector<double> step(n, 0);
+  std::vector<uint32_t> count(n, 0);
+  std::vector<int64_t> patch(n, -1);
+  for (uint32_t fi : region)
+    for (uint32_t v : faces[fi].nodes)
+      if (copy[v] != UINT32_MAX && patch[v] < 0) patch[v] = FacePatch(faces[fi], c);
+  for (uint32_t h = 0; h < m.HexCount(); ++h) {
+    if (!in_s[h]) continue;
+    for (const auto& e : mesh::kHexEdges) {
+      const uint32_t a = m.hexes[8 * h + e[0]], b = m.hexes[8 * h + e[1]];
+      const double len = Length(Sub(Pos(m, a), Pos(m, b)));
+      for (uint32_t v : {a, b})
+        if (copy[v] != UINT32_MAX) step[v] += len, ++count[v];
+    }
+  }
   r.mesh = m;
   r.constraints = c;
   r.mesh.quality.clear();
-  auto add_node = [&](const Vec3& x, NodeKind kind, uint32_t id) {
-    const uint32_t v = static_cast<uint32_t>(r.mesh.NodeCount());
-    r.mesh.positions.insert(r.mesh.positions.end(), x.begin(), x.end());
-    r.constraints.kind.push_back(static_cast<uint8_t>(kind));
-    r.constraints.id.push_back(id);
+  std::vector<uint32_t> copies;  // the nodes with a copy, ascending
+  for (uint32_t v = 0; v < n; ++v) {
+    if (copy[v] == UINT32_MAX) continue;
+    if (on_surface[v] && patch[v] < 0) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: node " + std::to_string(v) + " of the sheet is on region faces with no SF patch";
+      return r;
+    }
+    dir[v] = Unit(dir[v]);
+    step[v] = shrink * step[v] / std::max<uint32_t>(count[v], 1);
+    copy[v] = static_cast<uint32_t>(r.mesh.NodeCount());
+    copies.push_back(v);
+    r.mesh.positions.insert(r.mesh.positions.end(), {0.0, 0.0, 0.0});
+    r.constraints.kind.push_back(static_cast<uint8_t>(on_surface[v] ? NodeKind::kSurface : NodeKind::kFree));
+    r.constraints.id.push_back(on_surface[v] ? static_cast<uint32_t>(patch[v]) : 0);
     ++r.added_nodes;
-    return v;
-  };
-  for (std::size_t i = 0; i < faces.size();) {
-    std::size_t j = i;
-    while (j < faces.size() && faces[j].hex == faces[i].hex) ++j;
-    const uint32_t h = faces[i].hex;
-    const auto [fi, patch] = wanted[h] ? SplittableFace(faces, i, j, ci, c) : std::pair<int64_t, int64_t>{-1, -1};
-    i = j;
-    if (fi < 0) continue;
-    const int bface = faces[fi].face;
-    std::array<uint32_t, 8> old{};
-    std::array<Vec3, 8> x{};
-    for (int k = 0; k < 8; ++k) old[k] = m.hexes[8 * h + k], x[k] = Pos(m, old[k]);
-    Vec3 centre{0, 0, 0}, fcentre{0, 0, 0};
-    for (int k = 0; k < 8; ++k)
-      for (int a = 0; a < 3; ++a) centre[a] += x[k][a] / 8;
-    bool on_face[8] = {};
-    for (int k = 0; k < 4; ++k) {
-      on_face[mesh::kHexFaces[bface][k]] = true;
-      for (int a = 0; a < 3; ++a) fcentre[a] += x[mesh::kHexFaces[bface][k]][a] / 4;
-    }
-    // The copies at `t` of the way to the centres, and the six hexes they make (corners 0-7
-    // of the shrunk hex are 0-7 of `y`, the old corners 8-15), each oriented positively.
-    std::array<Vec3, 16> y{};
-    std::array<std::array<int, 8>, 6> split{};
-    auto place = [&](double t) {
-      for (int k = 0; k < 8; ++k) {
-        const Vec3& to = on_face[k] ? fcentre : centre;
-        for (int a = 0; a < 3; ++a) y[k][a] = x[k][a] + t * (to[a] - x[k][a]);
-        y[k + 8] = x[k];
-      }
-      double worst = kHuge;
-      for (int fc = 0; fc < 6; ++fc) {
-        std::array<int, 8>& nh = split[fc];
-        for (int k = 0; k < 8; ++k) nh[k] = fc == bface ? k : mesh::kHexFaces[fc][k % 4] + (k < 4 ? 0 : 8);
-        if (fc != bface && !PositiveHex(y, nh))
-          for (int k = 0; k < 4; ++k) std::swap(nh[k], nh[k + 4]);
-        worst = std::min(worst, SplitSj(y, nh));
-      }
-      return worst;
-    };
-    // The given shrink first; a hex whose six parts would not all be positive tries others
-    // and is left alone when none works (the smoothing after cannot untangle a bad start).
-    double best_t = shrink, best = place(shrink);
-    for (double t : {0.25, 0.55, 0.15, 0.7})
-      if (best <= kSplitMinSj) {
-        const double q = place(t);
-        if (q > best) best = q, best_t = t;
-      }
-    if (!(best > kSplitMinSj)) {
-      ++r.skipped_hexes;
-      continue;
-    }
-    place(best_t);
-    std::array<uint32_t, 16> id{};
-    for (int k = 0; k < 8; ++k) {
-      id[k] = on_face[k] ? add_node(y[k], NodeKind::kSurface, static_cast<uint32_t>(patch))
-                         : add_node(y[k], NodeKind::kFree, 0);
-      id[k + 8] = old[k];
-    }
-    for (int fc = 0; fc < 6; ++fc) {
-      if (fc == bface) {
-        for (int k = 0; k < 8; ++k) r.mesh.hexes[8 * h + k] = id[k];
-        continue;
-      }
-      for (int k : split[fc]) r.mesh.hexes.push_back(id[k]);
-      if (!m.level.empty()) r.mesh.level.push_back(m.level[h]);
-      if (!m.origin.empty()) r.mesh.origin.push_back(m.origin[h]);
-      if (!m.templ.empty()) r.mesh.templ.push_back(m.templ[h]);
-      ++r.added_hexes;
-    }
   }
-  return r;
+  // A boundary node of the sheet whose boundary faces are all region faces would leave a
+  // copy and an original on the same spot of the surface: not a sheet this can insert.
+  for (std::size_t fi = 0; fi < faces.size(); ++fi)
+    if (!in_region[fi])
+      for (uint32_t v : faces[fi].nodes) on_surface[v] = 2;  // 2: on a face outside the region
+  for (uint32_t v : copies)
+    if (on_surface[v] == 1) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: boundary node " + std::to_string(v) + " of the sheet is inside the region";
+      return r;
+    }
+  std::vector<uint32_t> touched;  // the hexes whose nodes move: S, then the new ones
+  for (uint32_t h = 0; h < m.HexCount(); ++h)
+    if (in_s[h]) {
+      touched.push_back(h);
+      for (int k = 0; k < 8; ++k) {
+        uint32_t& v = r.mesh.hexes[8 * h + k];
+        if (copy[v] != UINT32_MAX) v = copy[v];
+      }
+    }
+  for (std::size_t i = 0; i < sheet.size(); ++i) {
+    touched.push_back(static_cast<uint32_t>(r.mesh.HexCount()));
+    for (int k = 0; k < 4; ++k) r.mesh.hexes.push_back(copy[sheet[i][k]]);
+    for (int k = 0; k < 4; ++k) r.mesh.hexes.push_back(sheet[i][k]);
+    const uint32_t h = sheet_hex[i];
+    bool boundary = false;
+    for (uint32_t v : sheet[i]) boundary = boundary || on_surface[v] != 0;
+    if (!m.level.empty()) r.mesh.level.push_back(m.level[h]);
+    // A slab on an inner face of S lies between the core and the buffer layer: core.
+    if (!m.origin.empty())
+      r.mesh.origin.push_back(static_cast<uint8_t>(boundary ? HexOrigin::kBuffer : HexOrigin::kCore));
+    if (!m.templ.empty()) r.mesh.templ.push_back(m.templ[h]);
+    ++r.added_hexes;
+  }
+  const std::vector<double> full = step;  // the steps before any halving
+  std::vector<std::vector<uint32_t>> touched_of(r.mesh.NodeCount());  // copy -> its hexes
+  for (uint32_t h : touched)
+    for (int k = 0; k < 8; ++k) touched_of[r.mesh.hexes[8 * h + k]].push_back(h);
+  std::vector<uint32_t> original(r.mesh.NodeCount(), UINT32_MAX);  // copy -> its node
+  for (uint32_t v : copies) original[copy[v]] = v;
+  // A hex of S below kSheetStartSj may not end below its own scaled Jacobian.
+  auto floor_of = [&](uint32_t h) {
+    return h < m.HexCount() ? std::min(kSheetStartSj, HexSj(m, h)) : kSheetStartSj;
+  };
+  std::vector<uint8_t> shorten(r.mesh.NodeCount(), 1);
+  for (int round = 0; round <= kSheetHalvings; ++round) {
+    for (uint32_t v : copies)
+      if (shorten[copy[v]]) {
+        if (round > 0) step[v] /= 2;
+        PlaceSheetCopy(m, v, step[v], dir[v], patch[v], on_surface[v] != 0, onto, copy[v], &r.mesh);
+      }
+    std::fill(shorten.begin(), shorten.end(), 0);
+    bool bad = false;
+    for (uint32_t h : touched)
+      if (HexSj(r.mesh, h) < floor_of(h)) {
+        bad = true;
+        for (int k = 0; k < 8; ++k) shorten[r.mesh.hexes[8 * h + k]] = 1;
+      }
+    if (!bad) {
+      GrowSheetSteps(m, copies, copy, dir, patch, on_surface, onto, touched_of, floor_of, full, &step, &r.mesh);
+      return r;
+    }
+    for (std::size_t v = 0; v < shorten.size(); ++v)
+      if (shorten[v] && original[v] == UINT32_MAX) shorten[v] = 0;
+  }
+  PillowResult fail;
+  fail.status = Status::kInvalidOption;
+  fail.message = "pillow sheet: no placement of the copies keeps every hex it changes above scaled Jacobian " +
+                 std::to_string(kSheetStartSj);
+  return fail;
+}
+
+std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const mesh::NodeConstraints& c,
+                                                      const features::Features& f,
+                                                      const std::vector<uint32_t>& hexes, int rings) {
+  std::vector<std::vector<uint32_t>> out;
+  if (c.size() != m.NodeCount()) return out;
+  const CurveIndex ci = BuildCurveIndex(f);
+  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
+  std::vector<uint32_t> boundary_faces_of(m.HexCount(), 0);
+  for (const BoundaryFace& bf : faces) ++boundary_faces_of[bf.hex];
+  std::vector<uint8_t> wanted(m.HexCount(), 0);
+  for (uint32_t h : hexes)
+    if (h < m.HexCount()) wanted[h] = 1;
+  const std::size_t n = m.NodeCount();
+  std::vector<std::vector<uint32_t>> at(n);  // boundary faces at each node
+  for (uint32_t fi = 0; fi < faces.size(); ++fi)
+    for (uint32_t v : faces[fi].nodes) at[v].push_back(fi);
+  std::vector<int64_t> face_patch(faces.size());
+  for (uint32_t fi = 0; fi < faces.size(); ++fi) face_patch[fi] = FacePatch(faces[fi], c);
+  // Marks: the faces with three consecutive nodes on one curve under a wanted hex.
+  std::vector<uint8_t> in(faces.size(), 0);
+  std::vector<uint32_t> front;
+  for (uint32_t fi = 0; fi < faces.size(); ++fi) {
+    if (!wanted[faces[fi].hex] || boundary_faces_of[faces[fi].hex] != 1 || face_patch[fi] < 0) continue;
+    const uint32_t* q = faces[fi].nodes;
+    bool three = false;
+    for (int k = 0; k < 4 && !three; ++k) three = ShareCurve(ci, c, {q[k], q[(k + 1) % 4], q[(k + 2) % 4]});
+    if (three) in[fi] = 1, front.push_back(fi);
+  }
+  // Grown `rings` times through surface nodes (not curve or corner nodes), on the same patch.
+  for (int ring = 0; ring < rings; ++ring) {
+    std::vector<uint32_t> next;
+    for (uint32_t fi : front)
+      for (uint32_t v : faces[fi].nodes) {
+        if (c.kind[v] != static_cast<uint8_t>(NodeKind::kSurface)) continue;
+        for (uint32_t g : at[v])
+          if (!in[g] && face_patch[g] == face_patch[fi] && boundary_faces_of[faces[g].hex] == 1)
+            in[g] = 1, next.push_back(g);
+      }
+    front.swap(next);
+  }
+  // Pinches: a node where the region's faces make more than one fan (more than two of its
+  // boundary edges with the region on one side only) would make a sheet that is not a
+  // manifold; the node's faces on the region's patch are added, up to kFillPasses times.
+  std::vector<uint8_t> is_boundary_node(n, 0);
+  for (const BoundaryFace& bf : faces)
+    for (uint32_t v : bf.nodes) is_boundary_node[v] = 1;
+  for (int pass = 0; pass < kFillPasses; ++pass) {
+    bool filled = false;
+    for (uint32_t v = 0; v < n; ++v) {
+      if (at[v].empty()) continue;
+      int in_count = 0;
+      int64_t p = -1;
+      for (uint32_t g : at[v])
+        if (in[g]) ++in_count, p = face_patch[g];
+      if (in_count == 0 || in_count == static_cast<int>(at[v].size())) continue;
+      // The edges at v: each neighbour w on two faces at v; a transition where one is in.
+      std::vector<std::pair<uint32_t, uint8_t>> ends;  // (w, in)
+      for (uint32_t g : at[v]) {
+        const uint32_t* q = faces[g].nodes;
+        for (int k = 0; k < 4; ++k)
+          if (q[k] == v) {
+            ends.push_back({q[(k + 1) % 4], in[g]});
+            ends.push_back({q[(k + 3) % 4], in[g]});
+          }
+      }
+      std::sort(ends.begin(), ends.end());
+      int transitions = 0;
+      for (std::size_t i = 0; i + 1 < ends.size(); i += 2)
+        transitions += ends[i].first == ends[i + 1].first && ends[i].second != ends[i + 1].second;
+      if (transitions <= 2) continue;
+      for (uint32_t g : at[v])
+        if (!in[g] && face_patch[g] == p && boundary_faces_of[faces[g].hex] == 1) in[g] = 1, filled = true;
+    }
+    if (!filled) break;
+  }
+  // Node-connected components.
+  std::vector<uint8_t> seen(faces.size(), 0);
+  for (uint32_t s = 0; s < faces.size(); ++s) {
+    if (!in[s] || seen[s]) continue;
+    std::vector<uint32_t> comp{s}, stack{s};
+    seen[s] = 1;
+    while (!stack.empty()) {
+      const uint32_t fi = stack.back();
+      stack.pop_back();
+      for (uint32_t v : faces[fi].nodes)
+        for (uint32_t g : at[v])
+          if (in[g] && !seen[g]) seen[g] = 1, comp.push_back(g), stack.push_back(g);
+    }
+    std::sort(comp.begin(), comp.end());
+    out.push_back(std::move(comp));
+  }
+  return out;
 }
 
 }  // namespace hex::smooth

@@ -1,17 +1,20 @@
 // Topological repair at feature curves (Zhang & Huang section 2.5: "some elements sharing a
 // CL with other elements and some elements with three nodes of a free facet fixed on a same
-// CL ... cannot be improved with any node position smoothing"), by boundary pillowing
-// (Mitchell & Tautges 1995; ../shared/reference/matching-and-quality.md section 5): a new
-// layer of hexes is inserted under the boundary quads of chosen SF patches, so that the
-// bad element no longer has to span the feature curve with two of its own faces.
+// CL ... cannot be improved with any node position smoothing"), by pillowing (Mitchell &
+// Tautges 1995; ../shared/reference/matching-and-quality.md section 5): PillowBoundary
+// inserts a layer under whole SF patches; PillowSheet inserts a sheet around the hexes under
+// a few boundary faces, the local padding at three-on-curve faces (CurvePillowRegions picks
+// them), so that no boundary quad keeps a straight angle on a CL.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "core/features/features.h"
+#include "core/geometry/vec3.h"
 #include "core/mesh/node_constraints.h"
 #include "core/types.h"
 
@@ -52,9 +55,6 @@ struct PillowResult {
   mesh::NodeConstraints constraints;
   std::size_t added_hexes = 0;
   std::size_t added_nodes = 0;
-  /// SplitThreeOnCurve: hexes of the pattern left alone because no placement of the copies
-  /// kept all six parts positive.
-  std::size_t skipped_hexes = 0;
 };
 
 /// Boundary pillowing of the faces `region` (indices into BoundaryFaces(m)): every node v of
@@ -70,20 +70,34 @@ struct PillowResult {
 PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
                             const std::vector<uint32_t>& region, double depth);
 
-/// The paper's "insertion" at a boundary face with three consecutive nodes on one CL
-/// (a 180-degree turn inside one quad, which no node move can open): each hex of `hexes`
-/// that has exactly one boundary face, with three consecutive nodes on one curve and the
-/// fourth on an SF patch, is pillowed on its own. Its 8 nodes get copies inside it (the
-/// boundary face's copies inside that face, on its patch; the others `shrink` of the way to
-/// the hex centre, kFree); the hex becomes the shrunk copy plus one hex on each of its five
-/// other faces, so the boundary quad becomes five quads and the straight angle at the
-/// middle curve node is split between two of them. Conforming: every face the neighbours
-/// see is unchanged. Hexes that do not fit the pattern are left alone (added_hexes counts
-/// what was added: 5 per split hex), and so is a hex for which neither `shrink` nor a few
-/// other fractions (0.25, 0.55, 0.15, 0.7) keep all six parts above a scaled Jacobian of
-/// 0.001 (skipped_hexes): the smoothing after cannot be relied on to untangle them.
-PillowResult SplitThreeOnCurve(const HexMesh& m, const mesh::NodeConstraints& c,
-                               const features::Features& f, const std::vector<uint32_t>& hexes,
-                               double shrink);
+
+/// Pillowing of a shrink set (Mitchell & Tautges 1995) under the boundary faces `region`
+/// (indices into BoundaryFaces(m); each hex under one must have no other boundary face):
+/// S = the hexes under the region; the sheet F = the faces S shares with hexes outside it
+/// (its inner faces and its side faces along the region's border), which must be a
+/// 2-manifold whose border lies on the mesh boundary. Every node of F gets a copy, used by
+/// the hexes of S instead of it; each face of F gets a new hex between the original and its
+/// copies. Conforming: hexes outside S keep every node. So along the region's border the
+/// boundary gains a strip of quads (a, b, b', a'), and the region's faces lose their border
+/// nodes to copies on their own patch: a region face with three nodes on one CL along its
+/// border keeps none of them on the curve, and the straight angle at the middle one is
+/// split between two strip quads. Copies go `shrink` of the way to the mean centre of the
+/// region faces at the node (boundary nodes: kSurface on that patch) or of the S hexes at
+/// it (inner nodes: kFree). kInvalidOption (mesh untouched) when a face index is out of
+/// range, a hex under the region has another boundary face, the sheet is not a manifold
+/// with its border on the boundary, or a boundary node of the sheet has every boundary
+/// face in the region.
+using PatchPointFn = std::function<bool(uint32_t patch, const geometry::Vec3& p, geometry::Vec3* out)>;
+PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
+                         const std::vector<uint32_t>& region, double shrink,
+                         const PatchPointFn& onto = nullptr);
+
+/// The regions CurvePillow would pillow for the hexes `hexes`: each boundary face with three
+/// consecutive nodes on one CL, under a hex of `hexes` with that one boundary face, grown
+/// `rings` times by the faces of its SF patch that share a surface node (not a curve or
+/// corner node) with it; node-connected components, ascending face indices (BoundaryFaces).
+std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const mesh::NodeConstraints& c,
+                                                      const features::Features& f,
+                                                      const std::vector<uint32_t>& hexes, int rings);
 
 }  // namespace hex::smooth

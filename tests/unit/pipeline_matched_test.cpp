@@ -20,6 +20,7 @@
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
 #include "core/mesh/core_mesh.h"
+#include "core/mesh/hex_topology.h"
 #include "core/mesh/mesh_stats.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
@@ -556,31 +557,48 @@ TEST(PipelineMatched, FitFloorIsPassedOnAndBounded) {
   EXPECT_NE(q.SetOptions(o, &error), Status::kOk) << "a floor above 0.5 is accepted";
 }
 
-// Also on u_block (one final run for both), with --topology-repair 1: the insertion at
-// three-on-curve faces is tried and smoothed again from the result. That rerun once ended
-// with 156 inverted elements (the fit took the split's side hexes for buffer hexes, and
-// snapping the nodes the first run left off the STL refolded 276 elements); now it must end
-// with none, whether it is kept or not.
-TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheSplitRerunStaysValid) {
+// Also on u_block (one final run for both), with --topology-repair 1: the local pillow at
+// three-on-curve faces is tried and smoothed again from the result; whether it is kept or
+// not, the rerun must end with no inverted element, and when kept the final mesh has fewer
+// elements below scaled Jacobian 0.3, no lower minimum, and is still conforming
+// (ExpectBoundaryNeverOnItself checks the boundary; the judge-style face count here).
+TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheCurvePillowStaysValid) {
   Pipeline p;
   MeshOptions o;
   o.topology_repair = 1;
   ExpectBoundaryNeverOnItself("u_block.stl", p, o);
-  const Warning* split = nullptr;
+  const Warning* pillow = nullptr;
   for (const Warning& w : p.Warnings())
-    if (w.code == "curve_split" || w.code == "curve_split_rejected") split = &w;
-  ASSERT_NE(split, nullptr) << "u_block has three-on-curve faces: the insertion was not tried";
-  std::printf("u_block: %s: %s\n", split->code.c_str(), split->message.c_str());
-  EXPECT_NE(split->message.find(": inverted 0 -> 0,"), std::string::npos) << split->message;
+    if (w.code == "curve_pillow" || w.code == "curve_pillow_rejected") pillow = &w;
+  ASSERT_NE(pillow, nullptr) << "u_block has three-on-curve faces: the pillow was not tried";
+  std::printf("u_block: %s: %s\n", pillow->code.c_str(), pillow->message.c_str());
+  EXPECT_NE(pillow->message.find(": inverted 0 -> 0,"), std::string::npos) << pillow->message;
+  const HexMesh& m = p.MeshOf(Stage::kFinal);
+  EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u);
+  std::map<std::array<uint32_t, 4>, int> uses;
+  for (std::size_t h = 0; h < m.HexCount(); ++h)
+    for (int f = 0; f < 6; ++f) {
+      std::array<uint32_t, 4> k;
+      for (int i = 0; i < 4; ++i) k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
+      std::sort(k.begin(), k.end());
+      ++uses[k];
+    }
+  for (const auto& [k, n] : uses) ASSERT_LE(n, 2);
+  if (pillow->code == "curve_pillow") {
+    const std::string report = p.ReportJson();
+    const std::size_t at = report.find("\"curve_pillow_hexes\":");
+    ASSERT_NE(at, std::string::npos);
+    EXPECT_GT(std::atoi(report.c_str() + at + 21), 0);
+  }
 }
-// Also: by default (--topology-repair 0) the insertion at three-on-curve faces is not tried,
-// though dragknob has such faces below the repair threshold (it was kept on none of the 19
-// public models, and its rerun took about a third of a final run).
+// Also: by default (--topology-repair 0) the local pillow at three-on-curve faces is not
+// tried, though dragknob has such faces below the repair threshold (its rerun costs time and
+// it trades mean quality for fewer poor elements, README "Quality stage").
 TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndTheInsertionIsNotTried) {
   Pipeline p;
   ExpectBoundaryNeverOnItself("dragknob.stl", p);
   for (const Warning& w : p.Warnings())
-    EXPECT_TRUE(w.code != "curve_split" && w.code != "curve_split_rejected") << w.code << ": " << w.message;
+    EXPECT_TRUE(w.code != "curve_pillow" && w.code != "curve_pillow_rejected") << w.code << ": " << w.message;
   const std::string report = p.ReportJson();
   const std::string key = "\"three_on_curve_hexes\":";
   const std::size_t at = report.find(key);

@@ -639,61 +639,142 @@ TEST(Topology, FindsWrapAndThreeOnCurvePatterns) {
   EXPECT_EQ(d.patches, std::vector<uint32_t>{2});
 }
 
-TEST(Topology, SplitThreeOnCurveReplacesOneHexBySixAndTheQuadByFive) {
+/** Boundary faces of m (BoundaryFaces indices) on the plane z == 1 whose x and y lie in
+ *  [lo, hi]. */
+std::vector<uint32_t> TopFacesIn(const HexMesh& m, double lo, double hi) {
+  std::vector<uint32_t> out;
+  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
+  for (uint32_t i = 0; i < faces.size(); ++i) {
+    bool in = true;
+    for (uint32_t v : faces[i].nodes) {
+      const double* p = &m.positions[3 * v];
+      in = in && p[2] == 1.0 && p[0] >= lo && p[0] <= hi && p[1] >= lo && p[1] <= hi;
+    }
+    if (in) out.push_back(i);
+  }
+  return out;
+}
+
+TEST(Topology, PillowSheetUnderFourTopFacesIsConformingAndKeepsTheVolume) {
   const Model md = BoxModel();
-  // A one-hex block has six boundary faces: not the pattern (exactly one), left alone.
-  Block one = BoxBlock(md, 1);
-  for (int v : {0, 1, 2}) {
-    one.constraints.kind[v] = uint8_t(NodeKind::kCurve);
-    one.constraints.id[v] = 0;
-  }
-  one.constraints.kind[3] = uint8_t(NodeKind::kSurface);
-  one.constraints.id[3] = 2;
-  const PillowResult none = SplitThreeOnCurve(one.mesh, one.constraints, md.features, {0}, 0.4);
-  ASSERT_EQ(none.status, Status::kOk) << none.message;
-  EXPECT_EQ(none.added_hexes, 0u);
-  // In a 3x3x3 block the centre hex of the bottom layer has one boundary face (its bottom);
-  // put three of that face's nodes on curve 0 and the fourth on patch 2.
-  Block b = BoxBlock(md, 3);
-  const uint32_t centre = (0 * 3 + 1) * 3 + 1;  // i=1, j=1, k=0 in BoxBlock's order
-  const std::vector<BoundaryFace> faces = BoundaryFaces(b.mesh);
-  std::size_t centre_faces = 0;
-  uint32_t bottom[4] = {};
-  for (const BoundaryFace& f : faces)
-    if (f.hex == centre) std::copy(f.nodes, f.nodes + 4, bottom), ++centre_faces;
-  ASSERT_EQ(centre_faces, 1u) << "BoxBlock numbering changed";
-  mesh::NodeConstraints c = b.constraints;
-  for (int r = 0; r < 3; ++r) {
-    c.kind[bottom[r]] = uint8_t(NodeKind::kCurve);
-    c.id[bottom[r]] = 0;
-  }
-  c.kind[bottom[3]] = uint8_t(NodeKind::kSurface);
-  c.id[bottom[3]] = 2;
-  const PillowResult r = SplitThreeOnCurve(b.mesh, c, md.features, {centre}, 0.4);
+  const Block b = BoxBlock(md, 4);
+  // The 2x2 top faces in the middle: four hexes with one boundary face each.
+  const std::vector<uint32_t> region = TopFacesIn(b.mesh, 0.25, 0.75);
+  ASSERT_EQ(region.size(), 4u);
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, region, 0.5);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
-  EXPECT_EQ(r.added_hexes, 5u);
-  EXPECT_EQ(r.added_nodes, 8u);
-  EXPECT_EQ(r.mesh.HexCount(), 27u + 5u);
+  // The sheet: the 4 inner faces and the 8 side faces along the region's border; copies of
+  // its nodes: the 8 border nodes on the top and the 9 inner ones (the top centre node is
+  // inside the region and keeps its hexes).
+  EXPECT_EQ(r.added_hexes, 12u);
+  EXPECT_EQ(r.added_nodes, 17u);
+  EXPECT_EQ(r.mesh.HexCount(), 64u + 12u);
+  EXPECT_EQ(r.mesh.NodeCount(), 125u + 17u);
   EXPECT_EQ(r.constraints.size(), r.mesh.NodeCount());
   ExpectConforming(r.mesh);
-  // The one quad became five; the total volume is unchanged and nothing is inverted.
-  EXPECT_EQ(BoundaryFaces(r.mesh).size(), faces.size() + 4);
+  EXPECT_TRUE(hex::testing::IsClosedManifold(r.mesh));
+  // One strip quad along each of the 8 border edges; nothing inverted, the volume kept.
+  EXPECT_EQ(BoundaryFaces(r.mesh).size(), 96u + 8u);
   const quality::QualitySummary q = quality::Summarize(r.mesh, nullptr);
   EXPECT_EQ(q.inverted, 0u);
-  EXPECT_GT(q.min_scaled_jacobian, 0.2);
-  EXPECT_TRUE(hex::testing::IsClosedManifold(r.mesh));
+  EXPECT_GT(q.min_scaled_jacobian, 0.1);
   EXPECT_NEAR(hex::testing::CheckBoundary(r.mesh).enclosed_volume, 1.0, 1e-12);
-  // The straight angle at the middle curve node is split: it is a corner of five boundary
-  // quads (it was of four: the split quad's two trapezoids replace the quad), and the four
-  // copies on the old quad are surface nodes of its patch.
-  std::size_t at_middle = 0;
-  for (const BoundaryFace& f : BoundaryFaces(r.mesh))
-    for (uint32_t v : f.nodes) at_middle += v == bottom[1];
-  EXPECT_EQ(at_middle, 5u);
-  std::size_t on_patch = 0;
-  for (std::size_t v = 64; v < r.mesh.NodeCount(); ++v)
-    on_patch += r.constraints.kind[v] == uint8_t(NodeKind::kSurface) && r.constraints.id[v] == 2;
-  EXPECT_EQ(on_patch, 4u);
+  // Copies on the top are surface nodes of the top patch, on the plane z = 1; the others
+  // are free and inside the region's hexes.
+  const uint32_t top_patch = b.constraints.id[(4 * 5 + 2) * 5 + 2];
+  std::size_t on_top = 0, free_nodes = 0;
+  for (std::size_t v = 125; v < r.mesh.NodeCount(); ++v) {
+    const double* p = &r.mesh.positions[3 * v];
+    if (r.constraints.kind[v] == uint8_t(NodeKind::kSurface)) {
+      ++on_top;
+      EXPECT_EQ(r.constraints.id[v], top_patch);
+      EXPECT_EQ(p[2], 1.0);
+    } else {
+      ++free_nodes;
+      EXPECT_EQ(r.constraints.kind[v], uint8_t(NodeKind::kFree));
+      EXPECT_GT(p[2], 0.75);
+      EXPECT_LT(p[2], 1.0);
+    }
+    EXPECT_GT(p[0], 0.25 - 1e-12);
+    EXPECT_LT(p[0], 0.75 + 1e-12);
+  }
+  EXPECT_EQ(on_top, 8u);
+  EXPECT_EQ(free_nodes, 9u);
+  // Hexes outside the region keep every node.
+  for (std::size_t h = 0; h < 64; ++h)
+    for (int k = 0; k < 8; ++k)
+      if (b.mesh.positions[3 * b.mesh.hexes[8 * h + k] + 2] < 0.75)
+        EXPECT_EQ(r.mesh.hexes[8 * h + k], b.mesh.hexes[8 * h + k]);
+}
+
+TEST(Topology, PillowSheetRefusesWhatIsNotASheet) {
+  const Model md = BoxModel();
+  const Block b = BoxBlock(md, 4);
+  const std::vector<uint32_t> middle = TopFacesIn(b.mesh, 0.25, 0.75);
+  // Two faces touching at one node only: the vertical edge there is on four sheet faces.
+  const std::vector<uint32_t> a = TopFacesIn(b.mesh, 0.25, 0.5), c = TopFacesIn(b.mesh, 0.5, 0.75);
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(c.size(), 1u);
+  const PillowResult pinch = PillowSheet(b.mesh, b.constraints, {a[0], c[0]}, 0.5);
+  EXPECT_EQ(pinch.status, Status::kInvalidOption);
+  EXPECT_NE(pinch.message.find("faces of the sheet"), std::string::npos) << pinch.message;
+  // A hex at a box edge has two boundary faces.
+  const std::vector<uint32_t> corner = TopFacesIn(b.mesh, 0.0, 0.25);
+  ASSERT_EQ(corner.size(), 1u);
+  const PillowResult edge = PillowSheet(b.mesh, b.constraints, corner, 0.5);
+  EXPECT_EQ(edge.status, Status::kInvalidOption);
+  EXPECT_NE(edge.message.find("boundary faces"), std::string::npos) << edge.message;
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, {96}, 0.5).status, Status::kInvalidOption);
+  mesh::NodeConstraints short_table = b.constraints;
+  short_table.kind.pop_back();
+  short_table.id.pop_back();
+  EXPECT_EQ(PillowSheet(b.mesh, short_table, middle, 0.5).status, Status::kInvalidOption);
+}
+
+TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsTheStraightAngle) {
+  const Model md = BoxModel();
+  Block b = BoxBlock(md, 5);
+  // The top face of the hex at i = 2, j = 1 (x in [0.4, 0.6], y in [0.2, 0.4]) gets three
+  // consecutive nodes on curve 0; the fourth, at (0.4, 0.4), stays on the top patch: the
+  // pattern. The hex has one boundary face, and so have the four top hexes at (0.4, 0.4).
+  const uint32_t hex = (4 * 5 + 1) * 5 + 2;
+  const std::vector<BoundaryFace> faces = BoundaryFaces(b.mesh);
+  std::vector<uint32_t> one;
+  for (uint32_t i = 0; i < faces.size(); ++i)
+    if (faces[i].hex == hex) one.push_back(i);
+  ASSERT_EQ(one.size(), 1u);
+  const BoundaryFace& q = faces[one[0]];
+  for (int k = 0; k < 3; ++k) {
+    b.constraints.kind[q.nodes[k]] = uint8_t(NodeKind::kCurve);
+    b.constraints.id[q.nodes[k]] = 0;
+  }
+  ASSERT_EQ(b.constraints.kind[q.nodes[3]], uint8_t(NodeKind::kSurface));
+  ASSERT_EQ(b.mesh.positions[3 * q.nodes[3]], 0.4);
+  ASSERT_EQ(b.mesh.positions[3 * q.nodes[3] + 1], 0.4);
+  // Not wanted: no region.
+  EXPECT_TRUE(CurvePillowRegions(b.mesh, b.constraints, md.features, {}, 1).empty());
+  const std::vector<std::vector<uint32_t>> none = CurvePillowRegions(b.mesh, b.constraints, md.features, {q.hex}, 0);
+  ASSERT_EQ(none.size(), 1u);
+  EXPECT_EQ(none[0], one);
+  // One ring: the top-patch faces at its surface node (the fourth), none across the curve
+  // nodes (faces that share only those are not added).
+  const std::vector<std::vector<uint32_t>> grown = CurvePillowRegions(b.mesh, b.constraints, md.features, {q.hex}, 1);
+  ASSERT_EQ(grown.size(), 1u);
+  const uint32_t fourth = q.nodes[3];
+  for (uint32_t fi : grown[0]) {
+    bool at_fourth = false;
+    for (uint32_t v : faces[fi].nodes) at_fourth = at_fourth || v == fourth;
+    EXPECT_TRUE(at_fourth) << fi;
+  }
+  EXPECT_EQ(grown[0].size(), 4u);  // the four faces around an inner top node
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, grown[0], 0.5);
+  ASSERT_EQ(r.status, Status::kOk) << r.message;
+  ExpectConforming(r.mesh);
+  EXPECT_EQ(quality::Summarize(r.mesh, nullptr).inverted, 0u);
+  // The marked face's hex lost its three curve nodes to copies on the patch: no boundary
+  // face keeps three consecutive nodes on the curve.
+  EXPECT_TRUE(FindFeatureDefects(r.mesh, r.constraints, md.features, 1.01).three_on_curve_hexes.empty());
+  EXPECT_FALSE(FindFeatureDefects(b.mesh, b.constraints, md.features, 1.01).three_on_curve_hexes.empty());
 }
 
 TEST(Smooth, UntanglingNeverAddsAnInvertedElement) {
