@@ -85,7 +85,7 @@ const std::vector<OptionInfo>& OptionTable() {
       {"smooth-iterations", "smoothIterations", "integer",
        "quality stage: smoothing sweeps", "final"},
       {"topology-repair", "topologyRepair", "integer",
-       "1: the quality stage also tries a local pillow around boundary faces with three nodes on one feature curve (kept when it leaves fewer elements below scaled Jacobian 0.3 and no lower minimum; slower); 0: skip it", "final"},
+       "1: the quality stage also tries a local pillow around boundary faces with three nodes on one feature curve (kept when it leaves fewer elements below scaled Jacobian 0.3, or as many and fewer boundary nodes off the STL, and no lower minimum); 0: skip it (faster)", "final"},
       {"global-untangle", "globalUntangle", "integer",
        "1: the quality stage first untangles the region around folded elements as a whole (a barrier energy, boundary nodes held near the surface); 0: node by node only", "final"},
       {"fit-floor", "fitFloor", "number",

@@ -20,11 +20,12 @@ struct MeshOptions {
   double max_cells = 5'000'000;     ///< cell budget of the grid
   double max_triangles = 20'000'000;///< STL triangle limit
   int smooth_iterations = 20;       ///< quality stage: smoothing sweeps
-  /// quality stage: 1 tries the local pillow at three-on-curve faces (smooth::ImproveOptions::
-  /// repair_topology); 0 (the default) skips it: kept on 10 of the 19 public models with
-  /// fewer elements below scaled Jacobian 0.3 but a lower mean, and its rerun adds a third to
-  /// half of a final run (README "Quality stage").
-  int topology_repair = 0;
+  /// quality stage: 1 (the default) tries the local pillow at three-on-curve faces
+  /// (smooth::ImproveOptions::repair_topology); 0 skips it. On the 19 public models it was
+  /// kept on 11 (blobby then meets every target, joint's boundary 1.22 -> 0.62 % of the
+  /// diagonal from the STL), at a lower mean scaled Jacobian and about 45 % more time in all
+  /// (README "Quality stage").
+  int topology_repair = 1;
   /// quality stage: 1 (the default) runs the global untangling (smooth::ImproveOptions::
   /// elastic, core/smooth/elastic.h) before the node-by-node phases; 0 skips it.
   int global_untangle = 1;

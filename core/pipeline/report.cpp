@@ -116,6 +116,9 @@ void WriteFinalInfo(JsonWriter& w, const Pipeline::State& s) {
   w.Key("fit_room_moves").Int(f.fit_room_moves);
   w.Key("fit_slides").Int(f.fit_slides);
   w.Key("off_target_nodes").Int(f.off_target_nodes);
+  w.Key("curve_nodes").Int(f.curve_nodes);
+  w.Key("off_target_curve_nodes").Int(f.off_target_curve_nodes);
+  w.Key("far_curve_nodes").Int(f.far_curve_nodes);
   w.Key("max_off_target").Number(f.max_off_target);
   w.Key("max_off_target_rel").Number(f.max_off_target_rel);
   w.Key("fit_first").Bool(f.fit_first);

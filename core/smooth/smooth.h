@@ -66,7 +66,7 @@ struct ImproveOptions {
   /// models it measured (fandisk, u_block, blobby, dragknob) it was never kept, and trying
   /// it costs a second full pass over the mesh.
   bool pillow_patches = false;
-  int curve_pillow_rings = 1;
+  int curve_pillow_rings = 2;
   double curve_pillow_shrink = 0.5;
   /// Staged fit (before untangling): the outer nodes of inverted buffer hexes are pulled
   /// back to fit_depth x the local edge length above their core node, then move towards
@@ -158,6 +158,11 @@ struct ImproveStats {
   std::size_t fit_room_moves = 0;    ///< free-node moves making room for them (fit_make_room)
   std::size_t fit_slides = 0;        ///< pending nodes put onto another point of their patch or curve (fit_slide)
   std::size_t off_target_nodes = 0;  ///< of the pulled-back nodes, still off their target
+  std::size_t curve_nodes = 0;               ///< CL and CV nodes at the end
+  std::size_t off_target_curve_nodes = 0;    ///< of them, off their curve or CV
+  /// ... by more than 1e-3 of the diagonal (the judge's feature tolerance): the CL length
+  /// around them is not on mesh edges
+  std::size_t far_curve_nodes = 0;
   double max_off_target = 0;         ///< largest distance of one of them to its target
   double max_off_target_rel = 0;     ///< ... relative to the local edge length
   bool fit_first = false;            ///< the result is the fit-first run (ImproveOptions::fit_first)

@@ -287,9 +287,8 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
 namespace {
 
 /** PillowSheet: the copies' steps are halved until every hex it changes is at its floor
- *  (kSheetStartSj, or its own scaled Jacobian for a hex of S already below it), at most
+ *  (min_sj, or its own scaled Jacobian for a hex of S already below it), at most
  *  kSheetHalvings times, then grown back (doubled while that holds) kSheetGrowPasses times. */
-constexpr double kSheetStartSj = 0.1;
 constexpr int kSheetHalvings = 16;
 constexpr int kSheetGrowPasses = 16;
 /** CurvePillowRegions: passes that fill a pinched region. */
@@ -345,7 +344,9 @@ void GrowSheetSteps(const HexMesh& m, const std::vector<uint32_t>& copies, const
 }
 
 PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
-                         const std::vector<uint32_t>& region, double shrink, const PatchPointFn& onto) {
+                         const std::vector<uint32_t>& region, double shrink, double min_sj,
+                         const PatchPointFn& onto, std::vector<uint32_t>* bad_hexes) {
+  if (bad_hexes) bad_hexes->clear();
   PillowResult r;
   if (c.size() != m.NodeCount()) {
     r.status = Status::kInvalidOption;
@@ -415,17 +416,25 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     while (j < edges.size() && edges[j] == edges[i]) ++j;
     const bool border = on_surface[edges[i].first] && on_surface[edges[i].second];
     if (j - i > 2 || (j - i == 1 && !border)) {
-      r.status = Status::kInvalidOption;
-      r.message = "pillow sheet: edge " + std::to_string(edges[i].first) + "-" +
-                  std::to_string(edges[i].second) + " is on " + std::to_string(j - i) +
-                  " faces of the sheet";
-      return r;
+      if (r.status == Status::kOk) {
+        r.status = Status::kInvalidOption;
+        r.message = "pillow sheet: edge " + std::to_string(edges[i].first) + "-" +
+                    std::to_string(edges[i].second) + " is on " + std::to_string(j - i) +
+                    " faces of the sheet";
+      }
+      if (!bad_hexes) return r;
+      for (std::size_t k = 0; k < sheet.size(); ++k) {  // the S hexes of the faces there
+        int ends = 0;
+        for (uint32_t v : sheet[k]) ends += v == edges[i].first || v == edges[i].second;
+        if (ends == 2) bad_hexes->push_back(sheet_hex[k]);
+      }
     }
     i = j;
   }
+  if (r.status != Status::kOk) return r;
   // Where the copies go: into S along the sheet's mean normal at the node (its faces'
   // (r - p) x (s - q), area-weighted, reversed), `shrink` of the mean length of the S edges
-  // at the node; halved at the nodes of a hex the placement leaves below kSheetStartSj
+  // at the node; halved at the nodes of a hex the placement leaves below min_sj
   // (new or in S), up to kSheetHalvings times. Boundary nodes get the SF patch of the region
   // faces at them.
   std::vector<uint32_t> copy(n, UINT32_MAX);
@@ -555,9 +564,9 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     for (int k = 0; k < 8; ++k) touched_of[r.mesh.hexes[8 * h + k]].push_back(h);
   std::vector<uint32_t> original(r.mesh.NodeCount(), UINT32_MAX);  // copy -> its node
   for (uint32_t v : copies) original[copy[v]] = v;
-  // A hex of S below kSheetStartSj may not end below its own scaled Jacobian.
+  // A hex of S below min_sj may not end below its own scaled Jacobian.
   auto floor_of = [&](uint32_t h) {
-    return h < m.HexCount() ? std::min(kSheetStartSj, HexSj(m, h)) : kSheetStartSj;
+    return h < m.HexCount() ? std::min(min_sj, HexSj(m, h)) : min_sj;
   };
   std::vector<uint8_t> shorten(r.mesh.NodeCount(), 1);
   for (int round = 0; round <= kSheetHalvings; ++round) {
@@ -581,9 +590,15 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
       if (shorten[v] && original[v] == UINT32_MAX) shorten[v] = 0;
   }
   PillowResult fail;
+  if (bad_hexes) {  // the S hexes whose own or whose sheet faces' new hexes stay below
+    std::vector<uint32_t> new_to_s(r.mesh.HexCount(), UINT32_MAX);
+    for (std::size_t i = 0; i < sheet.size(); ++i) new_to_s[m.HexCount() + i] = sheet_hex[i];
+    for (uint32_t h : touched)
+      if (HexSj(r.mesh, h) < floor_of(h)) bad_hexes->push_back(h < m.HexCount() ? h : new_to_s[h]);
+  }
   fail.status = Status::kInvalidOption;
   fail.message = "pillow sheet: no placement of the copies keeps every hex it changes above scaled Jacobian " +
-                 std::to_string(kSheetStartSj);
+                 std::to_string(min_sj);
   return fail;
 }
 

@@ -70,7 +70,6 @@ struct PillowResult {
 PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
                             const std::vector<uint32_t>& region, double depth);
 
-
 /// Pillowing of a shrink set (Mitchell & Tautges 1995) under the boundary faces `region`
 /// (indices into BoundaryFaces(m); each hex under one must have no other boundary face):
 /// S = the hexes under the region; the sheet F = the faces S shares with hexes outside it
@@ -81,16 +80,23 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
 /// boundary gains a strip of quads (a, b, b', a'), and the region's faces lose their border
 /// nodes to copies on their own patch: a region face with three nodes on one CL along its
 /// border keeps none of them on the curve, and the straight angle at the middle one is
-/// split between two strip quads. Copies go `shrink` of the way to the mean centre of the
-/// region faces at the node (boundary nodes: kSurface on that patch) or of the S hexes at
-/// it (inner nodes: kFree). kInvalidOption (mesh untouched) when a face index is out of
-/// range, a hex under the region has another boundary face, the sheet is not a manifold
-/// with its border on the boundary, or a boundary node of the sheet has every boundary
-/// face in the region.
+/// split between two strip quads. Copies go into S along the direction with the largest
+/// smallest cosine to the sheet's corner normals at the node (for a boundary node, in the
+/// tangent plane of its region faces, then onto their patch by `onto` when given: kSurface
+/// of that patch; inner nodes kFree), `shrink` x the mean S edge length at the node; the
+/// steps are halved (up to 16 times) at the nodes of any hex this changes that ends below
+/// `min_sj` (a hex of S already below it: below its own value), then doubled back where
+/// that holds. kInvalidOption (mesh untouched) when a face index is out of range, a hex
+/// under the region has another boundary face, the sheet is not a manifold with its border
+/// on the boundary, a boundary node of the sheet has every boundary face in the region, or
+/// no placement keeps every hex at its floor. With `bad_hexes`, a sheet that is not a
+/// manifold or finds no placement also names the hexes under the region it fails at, so a
+/// caller trying node-disjoint regions at once (their placements are independent) can drop
+/// those and try the rest again.
 using PatchPointFn = std::function<bool(uint32_t patch, const geometry::Vec3& p, geometry::Vec3* out)>;
 PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
-                         const std::vector<uint32_t>& region, double shrink,
-                         const PatchPointFn& onto = nullptr);
+                         const std::vector<uint32_t>& region, double shrink, double min_sj,
+                         const PatchPointFn& onto = nullptr, std::vector<uint32_t>* bad_hexes = nullptr);
 
 /// The regions CurvePillow would pillow for the hexes `hexes`: each boundary face with three
 /// consecutive nodes on one CL, under a hex of `hexes` with that one boundary face, grown

@@ -591,14 +591,14 @@ TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheCurvePillowStays
     EXPECT_GT(std::atoi(report.c_str() + at + 21), 0);
   }
 }
-// Also: by default (--topology-repair 0) the local pillow at three-on-curve faces is not
-// tried, though dragknob has such faces below the repair threshold (its rerun costs time and
-// it trades mean quality for fewer poor elements, README "Quality stage").
-TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndTheInsertionIsNotTried) {
+// Also: by default (--topology-repair 1) the local pillow at three-on-curve faces is tried
+// on dragknob, which has such faces below the repair threshold.
+TEST(PipelineMatched, DragknobFinalBoundaryNeverLiesOnItselfAndThePillowIsTriedByDefault) {
   Pipeline p;
   ExpectBoundaryNeverOnItself("dragknob.stl", p);
-  for (const Warning& w : p.Warnings())
-    EXPECT_TRUE(w.code != "curve_pillow" && w.code != "curve_pillow_rejected") << w.code << ": " << w.message;
+  bool tried = false;
+  for (const Warning& w : p.Warnings()) tried = tried || w.code == "curve_pillow" || w.code == "curve_pillow_rejected";
+  EXPECT_TRUE(tried) << "dragknob has three-on-curve faces: the pillow was not tried";
   const std::string report = p.ReportJson();
   const std::string key = "\"three_on_curve_hexes\":";
   const std::size_t at = report.find(key);

@@ -661,7 +661,7 @@ TEST(Topology, PillowSheetUnderFourTopFacesIsConformingAndKeepsTheVolume) {
   // The 2x2 top faces in the middle: four hexes with one boundary face each.
   const std::vector<uint32_t> region = TopFacesIn(b.mesh, 0.25, 0.75);
   ASSERT_EQ(region.size(), 4u);
-  const PillowResult r = PillowSheet(b.mesh, b.constraints, region, 0.5);
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, region, 0.5, 0.1);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
   // The sheet: the 4 inner faces and the 8 side faces along the region's border; copies of
   // its nodes: the 8 border nodes on the top and the 9 inner ones (the top centre node is
@@ -715,20 +715,41 @@ TEST(Topology, PillowSheetRefusesWhatIsNotASheet) {
   const std::vector<uint32_t> a = TopFacesIn(b.mesh, 0.25, 0.5), c = TopFacesIn(b.mesh, 0.5, 0.75);
   ASSERT_EQ(a.size(), 1u);
   ASSERT_EQ(c.size(), 1u);
-  const PillowResult pinch = PillowSheet(b.mesh, b.constraints, {a[0], c[0]}, 0.5);
+  const PillowResult pinch = PillowSheet(b.mesh, b.constraints, {a[0], c[0]}, 0.5, 0.1);
   EXPECT_EQ(pinch.status, Status::kInvalidOption);
   EXPECT_NE(pinch.message.find("faces of the sheet"), std::string::npos) << pinch.message;
+  // Asked to, it names the hexes under the region where the sheet fails: both here, and
+  // none of a third region far from them (tried with them at once).
+  const std::vector<BoundaryFace> faces = BoundaryFaces(b.mesh);
+  std::vector<uint32_t> far;
+  for (uint32_t i = 0; i < faces.size(); ++i) {  // the bottom face under x, y in [0.5, 0.75]
+    bool in = true;
+    for (uint32_t v : faces[i].nodes) {
+      const double* p = &b.mesh.positions[3 * v];
+      in = in && p[2] == 0.0 && p[0] >= 0.5 && p[0] <= 0.75 && p[1] >= 0.5 && p[1] <= 0.75;
+    }
+    if (in) far.push_back(i);
+  }
+  ASSERT_EQ(far.size(), 1u);
+  std::vector<uint32_t> all = {a[0], c[0], far[0]}, bad;
+  std::sort(all.begin(), all.end());
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, all, 0.5, 0.1, nullptr, &bad).status, Status::kInvalidOption);
+  std::sort(bad.begin(), bad.end());
+  bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
+  EXPECT_EQ(bad, (std::vector<uint32_t>{std::min(faces[a[0]].hex, faces[c[0]].hex),
+                                        std::max(faces[a[0]].hex, faces[c[0]].hex)}));
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, far, 0.5, 0.1).status, Status::kOk);
   // A hex at a box edge has two boundary faces.
   const std::vector<uint32_t> corner = TopFacesIn(b.mesh, 0.0, 0.25);
   ASSERT_EQ(corner.size(), 1u);
-  const PillowResult edge = PillowSheet(b.mesh, b.constraints, corner, 0.5);
+  const PillowResult edge = PillowSheet(b.mesh, b.constraints, corner, 0.5, 0.1);
   EXPECT_EQ(edge.status, Status::kInvalidOption);
   EXPECT_NE(edge.message.find("boundary faces"), std::string::npos) << edge.message;
-  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, {96}, 0.5).status, Status::kInvalidOption);
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, {96}, 0.5, 0.1).status, Status::kInvalidOption);
   mesh::NodeConstraints short_table = b.constraints;
   short_table.kind.pop_back();
   short_table.id.pop_back();
-  EXPECT_EQ(PillowSheet(b.mesh, short_table, middle, 0.5).status, Status::kInvalidOption);
+  EXPECT_EQ(PillowSheet(b.mesh, short_table, middle, 0.5, 0.1).status, Status::kInvalidOption);
 }
 
 TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsTheStraightAngle) {
@@ -767,7 +788,7 @@ TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsT
     EXPECT_TRUE(at_fourth) << fi;
   }
   EXPECT_EQ(grown[0].size(), 4u);  // the four faces around an inner top node
-  const PillowResult r = PillowSheet(b.mesh, b.constraints, grown[0], 0.5);
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, grown[0], 0.5, 0.1);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
   ExpectConforming(r.mesh);
   EXPECT_EQ(quality::Summarize(r.mesh, nullptr).inverted, 0u);
