@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdlib>
 #include <cstdint>
 #include <exception>
 #include <limits>
@@ -1908,8 +1907,9 @@ std::vector<uint32_t> PatchFaces(const std::vector<BoundaryFace>& faces,
 }
 
 /** Replaces *r by the re-smoothed result r2 of a kept topological repair: the counts of
- * the start (before, released, defects found) and the moves so far carry over, r's
- * warnings come first, then `done`. The caller adds its own operation counts. */
+ * the start (before, released, defects found, contacts, the global untangling) carry over,
+ * the moves of both runs add up, r's warnings come first, then `done`. The caller adds its
+ * own operation counts. */
 void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   const ImproveStats& a = r->stats;
   ImproveStats& b = r2->stats;
@@ -1919,6 +1919,25 @@ void KeepRepair(ImproveResult* r, ImproveResult* r2, Warning done) {
   b.released_nodes = a.released_nodes;
   b.moves += a.moves;
   b.sweeps += a.sweeps;
+  b.untangle_moves += a.untangle_moves;
+  b.laplacian_moves += a.laplacian_moves;
+  b.optimisation_moves += a.optimisation_moves;
+  b.projected_nodes = a.projected_nodes;
+  b.fit_retracted += a.fit_retracted;
+  b.fit_moves += a.fit_moves;
+  b.fit_room_moves += a.fit_room_moves;
+  b.fit_slides += a.fit_slides;
+  b.coincident_before = a.coincident_before;
+  b.contacts_before = a.contacts_before;
+  // The rerun does not untangle globally: the first run's figures stand.
+  b.elastic_region_hexes = a.elastic_region_hexes;
+  b.elastic_iterations = a.elastic_iterations;
+  b.elastic_folds_before = a.elastic_folds_before;
+  b.elastic_folds_after = a.elastic_folds_after;
+  b.elastic_pending = a.elastic_pending;
+  b.elastic_components = a.elastic_components;
+  b.elastic_components_undone = a.elastic_components_undone;
+  b.elastic_kept = a.elastic_kept;
   b.wrap_hexes = a.wrap_hexes;
   b.three_on_curve_hexes = a.three_on_curve_hexes;
   b.topology_ops = a.topology_ops;
@@ -2002,8 +2021,8 @@ std::size_t CountBelow(const HexMesh& m, double below) {
   return static_cast<std::size_t>(std::count_if(sj.begin(), sj.end(), [&](float q) { return q < below; }));
 }
 
-/** The local pillow at three-on-curve faces (CurvePillowRegions, PillowSheet): each region
- * that makes a valid sheet on its own is pillowed, all in one mesh, smoothed again from the
+/** The local pillow at three-on-curve faces (CurvePillowRegions, PillowSheet): the regions
+ * that make a valid sheet are pillowed, all in one mesh, smoothed again from the
  * result (RerunAfterRepair); the new hexes start at the staged fit's floor or above. Kept
  * when it leaves no more inverted elements, a minimum scaled Jacobian at least as high, and
  * fewer elements below repair_below_sj, or as many and fewer boundary nodes off the STL
@@ -2078,7 +2097,7 @@ void PillowAtCurves(const Surface& s, const features::Features& f, const geometr
     }
   }
   std::string what = std::to_string(used) + " regions around boundary faces with three nodes on one CL pillowed (" +
-                     std::to_string(tried) + " tried, " + std::to_string(refused) + " found no placement even alone";
+                     std::to_string(tried) + " tried, " + std::to_string(refused) + " found no placement at any size";
   what += refused ? "; the first refused: " + why + ")" : ")";
   if (region.empty()) {
     r->warnings.push_back({"curve_pillow_rejected", what});

@@ -301,8 +301,6 @@ std::array<uint32_t, 4> QuadKey(const uint32_t* n) {
   return k;
 }
 
-}  // namespace
-
 /** Puts copy `cv` of node v at step along dir, on its patch by the projection's change (a
  *  node the fit left off the STL keeps its gap). */
 void PlaceSheetCopy(const HexMesh& m, uint32_t v, double step, const Vec3& dir, int64_t patch,
@@ -342,6 +340,8 @@ void GrowSheetSteps(const HexMesh& m, const std::vector<uint32_t>& copies, const
     if (!grew) break;
   }
 }
+
+}  // namespace
 
 PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
                          const std::vector<uint32_t>& region, double shrink, double min_sj,

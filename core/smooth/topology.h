@@ -98,10 +98,12 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
                          const std::vector<uint32_t>& region, double shrink, double min_sj,
                          const PatchPointFn& onto = nullptr, std::vector<uint32_t>* bad_hexes = nullptr);
 
-/// The regions CurvePillow would pillow for the hexes `hexes`: each boundary face with three
+/// The regions for PillowSheet around the hexes `hexes`: each boundary face with three
 /// consecutive nodes on one CL, under a hex of `hexes` with that one boundary face, grown
 /// `rings` times by the faces of its SF patch that share a surface node (not a curve or
-/// corner node) with it; node-connected components, ascending face indices (BoundaryFaces).
+/// corner node) with it, and at a node where the faces taken make more than one fan (the
+/// sheet would not be a manifold there) the node's faces on that patch added too;
+/// node-connected components, ascending face indices (BoundaryFaces).
 std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const mesh::NodeConstraints& c,
                                                       const features::Features& f,
                                                       const std::vector<uint32_t>& hexes, int rings);
