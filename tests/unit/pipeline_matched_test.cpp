@@ -20,10 +20,10 @@
 #include "core/geometry/bvh.h"
 #include "core/geometry/vec3.h"
 #include "core/mesh/core_mesh.h"
-#include "core/mesh/hex_topology.h"
 #include "core/mesh/mesh_stats.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/hex_quality.h"
+#include "tests/unit/common/mesh_checks.h"
 
 namespace hex::pipeline {
 namespace {
@@ -561,7 +561,7 @@ TEST(PipelineMatched, FitFloorIsPassedOnAndBounded) {
 // three-on-curve faces is tried and smoothed again from the result; whether it is kept or
 // not, the rerun must end with no inverted element, and when kept the final mesh has fewer
 // elements below scaled Jacobian 0.3, no lower minimum, and is still conforming
-// (ExpectBoundaryNeverOnItself checks the boundary; the judge-style face count here).
+// (ExpectBoundaryNeverOnItself checks the boundary touches nowhere; IsClosedManifold the faces).
 TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheCurvePillowStaysValid) {
   Pipeline p;
   MeshOptions o;
@@ -575,15 +575,7 @@ TEST(PipelineMatched, UBlockFinalBoundaryNeverLiesOnItselfAndTheCurvePillowStays
   EXPECT_NE(pillow->message.find(": inverted 0 -> 0,"), std::string::npos) << pillow->message;
   const HexMesh& m = p.MeshOf(Stage::kFinal);
   EXPECT_EQ(quality::Summarize(m, nullptr).inverted, 0u);
-  std::map<std::array<uint32_t, 4>, int> uses;
-  for (std::size_t h = 0; h < m.HexCount(); ++h)
-    for (int f = 0; f < 6; ++f) {
-      std::array<uint32_t, 4> k;
-      for (int i = 0; i < 4; ++i) k[i] = m.hexes[8 * h + mesh::kHexFaces[f][i]];
-      std::sort(k.begin(), k.end());
-      ++uses[k];
-    }
-  for (const auto& [k, n] : uses) ASSERT_LE(n, 2);
+  EXPECT_TRUE(hex::testing::IsClosedManifold(m));  // no face on three hexes, boundary closed
   if (pillow->code == "curve_pillow") {
     const std::string report = p.ReportJson();
     const std::size_t at = report.find("\"curve_pillow_hexes\":");
