@@ -1990,10 +1990,9 @@ ImproveResult RerunAfterRepair(const PillowResult& p, const Surface& s, const fe
  * inverted elements, or as many with a higher minimum scaled Jacobian that costs neither
  * mean scaled Jacobian nor share of condition in [1, 2] (one bad element split into six
  * mediocre ones is not an improvement). */
-bool RepairBetter(const ImproveResult& r, const ImproveResult& r2, std::string* what) {
-  if (r2.status != Status::kOk) return false;
-  const quality::QualitySummary a = quality::Summarize(r.mesh, nullptr);
-  const quality::QualitySummary b = quality::Summarize(r2.mesh, nullptr);
+/** The figures of a repair's start r (summary a) and result r2 (summary b) for its warning. */
+void AppendRepairFigures(const ImproveResult& r, const ImproveResult& r2, const quality::QualitySummary& a,
+                         const quality::QualitySummary& b, std::string* what) {
   *what += ": inverted " + std::to_string(r.stats.inverted_after) + " -> " +
            std::to_string(r2.stats.inverted_after) + ", min scaled Jacobian " +
            std::to_string(a.min_scaled_jacobian) + " -> " + std::to_string(b.min_scaled_jacobian) +
@@ -2001,6 +2000,13 @@ bool RepairBetter(const ImproveResult& r, const ImproveResult& r2, std::string* 
            std::to_string(b.mean_scaled_jacobian) + ", condition in [1, 2] " +
            std::to_string(a.condition_in_1_2_fraction) + " -> " +
            std::to_string(b.condition_in_1_2_fraction);
+}
+
+bool RepairBetter(const ImproveResult& r, const ImproveResult& r2, std::string* what) {
+  if (r2.status != Status::kOk) return false;
+  const quality::QualitySummary a = quality::Summarize(r.mesh, nullptr);
+  const quality::QualitySummary b = quality::Summarize(r2.mesh, nullptr);
+  AppendRepairFigures(r, r2, a, b, what);
   if (r2.stats.inverted_after != r.stats.inverted_after)
     return r2.stats.inverted_after < r.stats.inverted_after;
   return r2.stats.min_sj_after > r.stats.min_sj_after &&
@@ -2014,10 +2020,8 @@ constexpr double kRepairAboveFloor = 0.1;
 /** PillowAtCurves: batch trials per ring count before the rest is tried one by one. */
 constexpr int kBatchAttempts = 6;
 
-/** Elements of r below the repair threshold (ImproveOptions::repair_below_sj). */
-std::size_t CountBelow(const HexMesh& m, double below) {
-  std::vector<float> sj;
-  quality::Summarize(m, &sj);
+/** How many of the per-hex scaled Jacobians `sj` are below `below`. */
+std::size_t CountBelow(const std::vector<float>& sj, double below) {
   return static_cast<std::size_t>(std::count_if(sj.begin(), sj.end(), [&](float q) { return q < below; }));
 }
 
@@ -2046,7 +2050,7 @@ void PillowAtCurves(const Surface& s, const features::Features& f, const geometr
   std::string why;
   for (int rings = o.curve_pillow_rings; rings >= 0; --rings) {
     std::vector<std::vector<uint32_t>> todo;
-    for (std::vector<uint32_t>& one : CurvePillowRegions(r->mesh, r->constraints, f, hexes, rings)) {
+    for (std::vector<uint32_t>& one : CurvePillowRegions(r->mesh, r->constraints, f, faces, hexes, rings)) {
       bool touches = false;
       for (uint32_t fi : one)
         for (uint32_t v : faces[fi].nodes) touches = touches || taken[v];
@@ -2058,7 +2062,7 @@ void PillowAtCurves(const Surface& s, const features::Features& f, const geometr
     auto one_by_one = [&]() {
       std::vector<std::vector<uint32_t>> keep;
       for (auto& one : todo) {
-        if (PillowSheet(r->mesh, r->constraints, one, o.curve_pillow_shrink, o.fit_floor, onto).status == Status::kOk)
+        if (PillowSheet(r->mesh, r->constraints, faces, one, o.curve_pillow_shrink, o.fit_floor, onto).status == Status::kOk)
           keep.push_back(std::move(one));
         else if (rings == 0) ++refused;
       }
@@ -2070,7 +2074,7 @@ void PillowAtCurves(const Surface& s, const features::Features& f, const geometr
       std::vector<uint32_t> all;
       for (const auto& one : todo) all.insert(all.end(), one.begin(), one.end());
       std::sort(all.begin(), all.end());
-      const PillowResult t = PillowSheet(r->mesh, r->constraints, all, o.curve_pillow_shrink, o.fit_floor, onto, &bad);
+      const PillowResult t = PillowSheet(r->mesh, r->constraints, faces, all, o.curve_pillow_shrink, o.fit_floor, onto, &bad);
       if (t.status == Status::kOk) {
         valid = true;
         break;
@@ -2104,23 +2108,27 @@ void PillowAtCurves(const Surface& s, const features::Features& f, const geometr
     return;
   }
   std::sort(region.begin(), region.end());
-  const PillowResult p = PillowSheet(r->mesh, r->constraints, region, o.curve_pillow_shrink, o.fit_floor, onto);
+  const PillowResult p = PillowSheet(r->mesh, r->constraints, faces, region, o.curve_pillow_shrink, o.fit_floor, onto);
   if (p.status != Status::kOk) {
     r->warnings.push_back({"curve_pillow_rejected", what + "; together: " + p.message});
     return;
   }
   ImproveResult r2 = RerunAfterRepair(p, s, f, bvh, o, *r);
-  const std::size_t below = CountBelow(r->mesh, o.repair_below_sj);
-  const std::size_t below2 = r2.status == Status::kOk ? CountBelow(r2.mesh, o.repair_below_sj) : below;
+  std::vector<float> sj, sj2;  // each mesh rated once, for the count and the figures
+  const quality::QualitySummary a = quality::Summarize(r->mesh, &sj);
+  const bool ok = r2.status == Status::kOk;
+  const quality::QualitySummary b = ok ? quality::Summarize(r2.mesh, &sj2) : a;
+  const std::size_t below = CountBelow(sj, o.repair_below_sj);
+  const std::size_t below2 = ok ? CountBelow(sj2, o.repair_below_sj) : below;
   what += ", " + std::to_string(region.size()) + " faces, " + std::to_string(p.added_hexes) +
           " hexes added; elements below scaled Jacobian " + std::to_string(o.repair_below_sj) + " " +
           std::to_string(below) + " -> " + std::to_string(below2);
-  RepairBetter(*r, r2, &what);  // only for its figures
+  if (ok) AppendRepairFigures(*r, r2, a, b, &what);
   what += ", boundary nodes off the STL " + std::to_string(r->stats.off_target_nodes) + " -> " +
           std::to_string(r2.stats.off_target_nodes);
   what += ", largest gap to the STL " + std::to_string(r->stats.max_off_target) + " -> " +
           std::to_string(r2.stats.max_off_target);
-  const bool better = r2.status == Status::kOk && r2.stats.inverted_after <= r->stats.inverted_after &&
+  const bool better = ok && r2.stats.inverted_after <= r->stats.inverted_after &&
                       r2.stats.min_sj_after >= r->stats.min_sj_after &&
                       r2.stats.max_off_target <= r->stats.max_off_target &&
                       (below2 < below || (below2 == below && r2.stats.off_target_nodes < r->stats.off_target_nodes));

@@ -75,6 +75,13 @@ bool ShareCurve(const CurveIndex& ci, const mesh::NodeConstraints& c,
   return !common.empty();
 }
 
+/** True when the quad `n` has three consecutive nodes on one curve. */
+bool ThreeOnCurve(const CurveIndex& ci, const mesh::NodeConstraints& c, const uint32_t* n) {
+  for (int r = 0; r < 4; ++r)
+    if (ShareCurve(ci, c, {n[r], n[(r + 1) % 4], n[(r + 2) % 4]})) return true;
+  return false;
+}
+
 /** SF patch of a face: the id of its first surface node, or -1. */
 int64_t FacePatch(const BoundaryFace& bf, const mesh::NodeConstraints& c) {
   for (uint32_t v : bf.nodes)
@@ -161,9 +168,7 @@ FeatureDefects FindFeatureDefects(const HexMesh& m, const mesh::NodeConstraints&
           uint32_t s[4];
           wrap = SharedNodes(faces[a], faces[b], s) == 2 && ShareCurve(ci, c, {s[0], s[1]});
         }
-        const uint32_t* n = faces[a].nodes;
-        for (int r = 0; r < 4 && !three; ++r)
-          three = ShareCurve(ci, c, {n[r], n[(r + 1) % 4], n[(r + 2) % 4]});
+        three = three || ThreeOnCurve(ci, c, faces[a].nodes);
       }
       if (wrap) d.wrap_hexes.push_back(h);
       if (three) d.three_on_curve_hexes.push_back(h);
@@ -344,6 +349,7 @@ void GrowSheetSteps(const HexMesh& m, const std::vector<uint32_t>& copies, const
 }  // namespace
 
 PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
+                         const std::vector<BoundaryFace>& faces,
                          const std::vector<uint32_t>& region, double shrink, double min_sj,
                          const PatchPointFn& onto, std::vector<uint32_t>* bad_hexes) {
   if (bad_hexes) bad_hexes->clear();
@@ -353,7 +359,6 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     r.message = "pillow sheet: constraint table size differs from the node count";
     return r;
   }
-  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
   const std::size_t n = m.NodeCount();
   std::vector<uint8_t> in_region(faces.size(), 0), in_s(m.HexCount(), 0), on_surface(n, 0);
   std::vector<uint32_t> boundary_faces_of(m.HexCount(), 0);
@@ -432,38 +437,39 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     i = j;
   }
   if (r.status != Status::kOk) return r;
-  // Where the copies go: into S along the sheet's mean normal at the node (its faces'
-  // (r - p) x (s - q), area-weighted, reversed), `shrink` of the mean length of the S edges
-  // at the node; halved at the nodes of a hex the placement leaves below min_sj
-  // (new or in S), up to kSheetHalvings times. Boundary nodes get the SF patch of the region
-  // faces at them.
+  // Where the copies go: into S along the direction with the largest smallest cosine to
+  // the sheet's unit corner normals at the node ((prev - v) x (next - v) for a face
+  // counter-clockwise seen from outside S), `shrink` of the mean length of the S edges at
+  // the node; halved at the nodes of a hex the placement leaves below min_sj (new or in S),
+  // up to kSheetHalvings times. Boundary nodes get the SF patch of the region faces at them.
   std::vector<uint32_t> copy(n, UINT32_MAX);
-  std::vector<Vec3> dir(n, Vec3{0, 0, 0});
-  // Unit corner normals of the sheet faces, into S: (prev - v) x (next - v) for a face
-  // counter-clockwise seen from outside S.
-  auto corner_normal = [&](const std::array<uint32_t, 4>& q, int k) {
-    const Vec3 p = Pos(m, q[k]);
-    return Unit(Cross(Sub(Pos(m, q[(k + 3) % 4]), p), Sub(Pos(m, q[(k + 1) % 4]), p)));
-  };
-  for (const auto& q : sheet)
-    for (int k = 0; k < 4; ++k) {
-      copy[q[k]] = 0;
-      const Vec3 nc = corner_normal(q, k);
-      for (int a = 0; a < 3; ++a) dir[q[k]][a] += nc[a];
-    }
-  // Then the direction is turned towards the corner normal it makes the smallest angle
-  // with, in shrinking steps (subgradient ascent on the smallest cosine): it leans into
-  // every face at the node where some direction does.
   std::vector<std::vector<Vec3>> normals_at(n);
   for (const auto& q : sheet)
-    for (int k = 0; k < 4; ++k) normals_at[q[k]].push_back(corner_normal(q, k));
+    for (int k = 0; k < 4; ++k) {
+      const Vec3 p = Pos(m, q[k]);
+      copy[q[k]] = 0;
+      normals_at[q[k]].push_back(Unit(Cross(Sub(Pos(m, q[(k + 3) % 4]), p), Sub(Pos(m, q[(k + 1) % 4]), p))));
+    }
+  // A boundary node of the sheet whose boundary faces are all region faces would leave a
+  // copy and an original on the same spot of the surface: not a sheet this can insert.
+  std::vector<uint8_t> outside(n, 0);  // on a boundary face outside the region
+  for (std::size_t fi = 0; fi < faces.size(); ++fi)
+    if (!in_region[fi])
+      for (uint32_t v : faces[fi].nodes) outside[v] = 1;
+  for (uint32_t v = 0; v < n; ++v)
+    if (copy[v] != UINT32_MAX && on_surface[v] && !outside[v]) {
+      r.status = Status::kInvalidOption;
+      r.message = "pillow sheet: boundary node " + std::to_string(v) + " of the sheet is inside the region";
+      return r;
+    }
   // Boundary nodes: their copies stay on the surface, so the corner normals are taken in
   // the tangent plane of the region faces at the node (their mean normal removed).
   std::vector<Vec3> face_normal(n, Vec3{0, 0, 0});
   for (uint32_t fi : region) {
     const uint32_t* q = faces[fi].nodes;
     const Vec3 nf = Unit(Cross(Sub(Pos(m, q[2]), Pos(m, q[0])), Sub(Pos(m, q[3]), Pos(m, q[1]))));
-    for (int k = 0; k < 4; ++k) face_normal[q[k]] = geometry::Vec3{face_normal[q[k]][0] + nf[0], face_normal[q[k]][1] + nf[1], face_normal[q[k]][2] + nf[2]};
+    for (int k = 0; k < 4; ++k)
+      for (int a = 0; a < 3; ++a) face_normal[q[k]][a] += nf[a];
   }
   auto tangent = [&](uint32_t v, Vec3 x) {
     if (!on_surface[v]) return x;
@@ -471,11 +477,18 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     const double a = Dot(x, t);
     return Unit(Vec3{x[0] - a * t[0], x[1] - a * t[1], x[2] - a * t[2]});
   };
+  // From their mean, turned towards the corner normal it makes the smallest angle with, in
+  // shrinking steps (subgradient ascent on the smallest cosine): it leans into every face at
+  // the node where some direction does.
+  std::vector<Vec3> dir(n, Vec3{0, 0, 0});
   for (uint32_t v = 0; v < n; ++v) {
     if (normals_at[v].empty()) continue;
-    for (Vec3& nc : normals_at[v]) nc = tangent(v, nc);
-    dir[v] = tangent(v, dir[v]);
-    Vec3 d = Unit(dir[v]), best = d;
+    Vec3 mean{0, 0, 0};
+    for (Vec3& nc : normals_at[v]) {
+      for (int a = 0; a < 3; ++a) mean[a] += nc[a];
+      nc = tangent(v, nc);
+    }
+    Vec3 d = Unit(tangent(v, mean)), best = d;
     double best_cos = -2, eta = 0.5;
     for (int it = 0; it < 64; ++it, eta *= 0.93) {
       double worst = 2;
@@ -487,7 +500,7 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
       if (worst > best_cos) best_cos = worst, best = d;
       d = tangent(v, Unit(Vec3{d[0] + eta * w[0], d[1] + eta * w[1], d[2] + eta * w[2]}));
     }
-    dir[v] = best;
+    dir[v] = Unit(best);
   }
   std::vector<double> step(n, 0);
   std::vector<uint32_t> count(n, 0);
@@ -515,7 +528,6 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
       r.message = "pillow sheet: node " + std::to_string(v) + " of the sheet is on region faces with no SF patch";
       return r;
     }
-    dir[v] = Unit(dir[v]);
     step[v] = shrink * step[v] / std::max<uint32_t>(count[v], 1);
     copy[v] = static_cast<uint32_t>(r.mesh.NodeCount());
     copies.push_back(v);
@@ -524,17 +536,6 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
     r.constraints.id.push_back(on_surface[v] ? static_cast<uint32_t>(patch[v]) : 0);
     ++r.added_nodes;
   }
-  // A boundary node of the sheet whose boundary faces are all region faces would leave a
-  // copy and an original on the same spot of the surface: not a sheet this can insert.
-  for (std::size_t fi = 0; fi < faces.size(); ++fi)
-    if (!in_region[fi])
-      for (uint32_t v : faces[fi].nodes) on_surface[v] = 2;  // 2: on a face outside the region
-  for (uint32_t v : copies)
-    if (on_surface[v] == 1) {
-      r.status = Status::kInvalidOption;
-      r.message = "pillow sheet: boundary node " + std::to_string(v) + " of the sheet is inside the region";
-      return r;
-    }
   std::vector<uint32_t> touched;  // the hexes whose nodes move: S, then the new ones
   for (uint32_t h = 0; h < m.HexCount(); ++h)
     if (in_s[h]) {
@@ -604,11 +605,11 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
 
 std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const mesh::NodeConstraints& c,
                                                       const features::Features& f,
+                                                      const std::vector<BoundaryFace>& faces,
                                                       const std::vector<uint32_t>& hexes, int rings) {
   std::vector<std::vector<uint32_t>> out;
   if (c.size() != m.NodeCount()) return out;
   const CurveIndex ci = BuildCurveIndex(f);
-  const std::vector<BoundaryFace> faces = BoundaryFaces(m);
   std::vector<uint32_t> boundary_faces_of(m.HexCount(), 0);
   for (const BoundaryFace& bf : faces) ++boundary_faces_of[bf.hex];
   std::vector<uint8_t> wanted(m.HexCount(), 0);
@@ -625,10 +626,7 @@ std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const me
   std::vector<uint32_t> front;
   for (uint32_t fi = 0; fi < faces.size(); ++fi) {
     if (!wanted[faces[fi].hex] || boundary_faces_of[faces[fi].hex] != 1 || face_patch[fi] < 0) continue;
-    const uint32_t* q = faces[fi].nodes;
-    bool three = false;
-    for (int k = 0; k < 4 && !three; ++k) three = ShareCurve(ci, c, {q[k], q[(k + 1) % 4], q[(k + 2) % 4]});
-    if (three) in[fi] = 1, front.push_back(fi);
+    if (ThreeOnCurve(ci, c, faces[fi].nodes)) in[fi] = 1, front.push_back(fi);
   }
   // Grown `rings` times through surface nodes (not curve or corner nodes), on the same patch.
   for (int ring = 0; ring < rings; ++ring) {
@@ -645,9 +643,6 @@ std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const me
   // Pinches: a node where the region's faces make more than one fan (more than two of its
   // boundary edges with the region on one side only) would make a sheet that is not a
   // manifold; the node's faces on the region's patch are added, up to kFillPasses times.
-  std::vector<uint8_t> is_boundary_node(n, 0);
-  for (const BoundaryFace& bf : faces)
-    for (uint32_t v : bf.nodes) is_boundary_node[v] = 1;
   for (int pass = 0; pass < kFillPasses; ++pass) {
     bool filled = false;
     for (uint32_t v = 0; v < n; ++v) {

@@ -71,7 +71,8 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
                             const std::vector<uint32_t>& region, double depth);
 
 /// Pillowing of a shrink set (Mitchell & Tautges 1995) under the boundary faces `region`
-/// (indices into BoundaryFaces(m); each hex under one must have no other boundary face):
+/// (indices into `faces`, which must be BoundaryFaces(m): a caller trying several regions
+/// computes it once; each hex under one must have no other boundary face):
 /// S = the hexes under the region; the sheet F = the faces S shares with hexes outside it
 /// (its inner faces and its side faces along the region's border), which must be a
 /// 2-manifold whose border lies on the mesh boundary. Every node of F gets a copy, used by
@@ -95,6 +96,7 @@ PillowResult PillowBoundary(const HexMesh& m, const mesh::NodeConstraints& c,
 /// those and try the rest again.
 using PatchPointFn = std::function<bool(uint32_t patch, const geometry::Vec3& p, geometry::Vec3* out)>;
 PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
+                         const std::vector<BoundaryFace>& faces,
                          const std::vector<uint32_t>& region, double shrink, double min_sj,
                          const PatchPointFn& onto = nullptr, std::vector<uint32_t>* bad_hexes = nullptr);
 
@@ -103,9 +105,10 @@ PillowResult PillowSheet(const HexMesh& m, const mesh::NodeConstraints& c,
 /// `rings` times by the faces of its SF patch that share a surface node (not a curve or
 /// corner node) with it, and at a node where the faces taken make more than one fan (the
 /// sheet would not be a manifold there) the node's faces on that patch added too;
-/// node-connected components, ascending face indices (BoundaryFaces).
+/// node-connected components, ascending indices into `faces` (BoundaryFaces(m)).
 std::vector<std::vector<uint32_t>> CurvePillowRegions(const HexMesh& m, const mesh::NodeConstraints& c,
                                                       const features::Features& f,
+                                                      const std::vector<BoundaryFace>& faces,
                                                       const std::vector<uint32_t>& hexes, int rings);
 
 }  // namespace hex::smooth

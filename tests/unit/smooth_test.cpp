@@ -661,7 +661,7 @@ TEST(Topology, PillowSheetUnderFourTopFacesIsConformingAndKeepsTheVolume) {
   // The 2x2 top faces in the middle: four hexes with one boundary face each.
   const std::vector<uint32_t> region = TopFacesIn(b.mesh, 0.25, 0.75);
   ASSERT_EQ(region.size(), 4u);
-  const PillowResult r = PillowSheet(b.mesh, b.constraints, region, 0.5, 0.1);
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), region, 0.5, 0.1);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
   // The sheet: the 4 inner faces and the 8 side faces along the region's border; copies of
   // its nodes: the 8 border nodes on the top and the 9 inner ones (the top centre node is
@@ -703,8 +703,9 @@ TEST(Topology, PillowSheetUnderFourTopFacesIsConformingAndKeepsTheVolume) {
   // Hexes outside the region keep every node.
   for (std::size_t h = 0; h < 64; ++h)
     for (int k = 0; k < 8; ++k)
-      if (b.mesh.positions[3 * b.mesh.hexes[8 * h + k] + 2] < 0.75)
+      if (b.mesh.positions[3 * b.mesh.hexes[8 * h + k] + 2] < 0.75) {
         EXPECT_EQ(r.mesh.hexes[8 * h + k], b.mesh.hexes[8 * h + k]);
+      }
 }
 
 TEST(Topology, PillowSheetRefusesWhatIsNotASheet) {
@@ -715,7 +716,7 @@ TEST(Topology, PillowSheetRefusesWhatIsNotASheet) {
   const std::vector<uint32_t> a = TopFacesIn(b.mesh, 0.25, 0.5), c = TopFacesIn(b.mesh, 0.5, 0.75);
   ASSERT_EQ(a.size(), 1u);
   ASSERT_EQ(c.size(), 1u);
-  const PillowResult pinch = PillowSheet(b.mesh, b.constraints, {a[0], c[0]}, 0.5, 0.1);
+  const PillowResult pinch = PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), {a[0], c[0]}, 0.5, 0.1);
   EXPECT_EQ(pinch.status, Status::kInvalidOption);
   EXPECT_NE(pinch.message.find("faces of the sheet"), std::string::npos) << pinch.message;
   // Asked to, it names the hexes under the region where the sheet fails: both here, and
@@ -733,23 +734,23 @@ TEST(Topology, PillowSheetRefusesWhatIsNotASheet) {
   ASSERT_EQ(far.size(), 1u);
   std::vector<uint32_t> all = {a[0], c[0], far[0]}, bad;
   std::sort(all.begin(), all.end());
-  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, all, 0.5, 0.1, nullptr, &bad).status, Status::kInvalidOption);
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), all, 0.5, 0.1, nullptr, &bad).status, Status::kInvalidOption);
   std::sort(bad.begin(), bad.end());
   bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
   EXPECT_EQ(bad, (std::vector<uint32_t>{std::min(faces[a[0]].hex, faces[c[0]].hex),
                                         std::max(faces[a[0]].hex, faces[c[0]].hex)}));
-  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, far, 0.5, 0.1).status, Status::kOk);
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), far, 0.5, 0.1).status, Status::kOk);
   // A hex at a box edge has two boundary faces.
   const std::vector<uint32_t> corner = TopFacesIn(b.mesh, 0.0, 0.25);
   ASSERT_EQ(corner.size(), 1u);
-  const PillowResult edge = PillowSheet(b.mesh, b.constraints, corner, 0.5, 0.1);
+  const PillowResult edge = PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), corner, 0.5, 0.1);
   EXPECT_EQ(edge.status, Status::kInvalidOption);
   EXPECT_NE(edge.message.find("boundary faces"), std::string::npos) << edge.message;
-  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, {96}, 0.5, 0.1).status, Status::kInvalidOption);
+  EXPECT_EQ(PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), {96}, 0.5, 0.1).status, Status::kInvalidOption);
   mesh::NodeConstraints short_table = b.constraints;
   short_table.kind.pop_back();
   short_table.id.pop_back();
-  EXPECT_EQ(PillowSheet(b.mesh, short_table, middle, 0.5, 0.1).status, Status::kInvalidOption);
+  EXPECT_EQ(PillowSheet(b.mesh, short_table, BoundaryFaces(b.mesh), middle, 0.5, 0.1).status, Status::kInvalidOption);
 }
 
 TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsTheStraightAngle) {
@@ -773,13 +774,13 @@ TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsT
   ASSERT_EQ(b.mesh.positions[3 * q.nodes[3]], 0.4);
   ASSERT_EQ(b.mesh.positions[3 * q.nodes[3] + 1], 0.4);
   // Not wanted: no region.
-  EXPECT_TRUE(CurvePillowRegions(b.mesh, b.constraints, md.features, {}, 1).empty());
-  const std::vector<std::vector<uint32_t>> none = CurvePillowRegions(b.mesh, b.constraints, md.features, {q.hex}, 0);
+  EXPECT_TRUE(CurvePillowRegions(b.mesh, b.constraints, md.features, faces, {}, 1).empty());
+  const std::vector<std::vector<uint32_t>> none = CurvePillowRegions(b.mesh, b.constraints, md.features, faces, {q.hex}, 0);
   ASSERT_EQ(none.size(), 1u);
   EXPECT_EQ(none[0], one);
   // One ring: the top-patch faces at its surface node (the fourth), none across the curve
   // nodes (faces that share only those are not added).
-  const std::vector<std::vector<uint32_t>> grown = CurvePillowRegions(b.mesh, b.constraints, md.features, {q.hex}, 1);
+  const std::vector<std::vector<uint32_t>> grown = CurvePillowRegions(b.mesh, b.constraints, md.features, faces, {q.hex}, 1);
   ASSERT_EQ(grown.size(), 1u);
   const uint32_t fourth = q.nodes[3];
   for (uint32_t fi : grown[0]) {
@@ -788,7 +789,7 @@ TEST(Topology, CurvePillowTakesTheFaceWithThreeNodesOnACurveAndItsRingAndSplitsT
     EXPECT_TRUE(at_fourth) << fi;
   }
   EXPECT_EQ(grown[0].size(), 4u);  // the four faces around an inner top node
-  const PillowResult r = PillowSheet(b.mesh, b.constraints, grown[0], 0.5, 0.1);
+  const PillowResult r = PillowSheet(b.mesh, b.constraints, BoundaryFaces(b.mesh), grown[0], 0.5, 0.1);
   ASSERT_EQ(r.status, Status::kOk) << r.message;
   ExpectConforming(r.mesh);
   EXPECT_EQ(quality::Summarize(r.mesh, nullptr).inverted, 0u);
