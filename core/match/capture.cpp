@@ -9,6 +9,7 @@
 // counted instead), no local refinement when a chain cannot be found (warned instead), and
 // curves far shorter than the mesh edges get no chain of two or more edges (Crowded).
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <queue>
@@ -159,28 +160,48 @@ void ResetScratch(Work& w) {
 }
 
 /** Distance from each node's preliminary target to polyline q, for nodes within r of it
- *  (others stay kInf). Long segments are cut so each box query stays small. */
+ *  (others stay kInf). Long segments are cut into parts of at most one grid cell; the parts
+ *  go in runs spanning about r, with one box query per run (padded by r) instead of one per
+ *  part: a part's padded box is (1 + 2 r / cell)^3 grid cells, and r is up to 8 cells here
+ *  or more where the adaptive mesh is coarser than the grid's cell, so the per-part queries
+ *  made this 85 % of nonmanifold_scad_example017's 93 s core stage (its margin search
+ *  matches three times). Each node's distance is the minimum over the same parts as before,
+ *  so the result is the same to the bit. */
 void CurveDistances(Work& w, const std::vector<Vec3>& q, double r) {
+  std::vector<std::array<Vec3, 2>> run;
+  Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
+  auto flush = [&] {
+    if (run.empty()) return;
+    const Vec3 blo{lo[0] - r, lo[1] - r, lo[2] - r}, bhi{hi[0] + r, hi[1] + r, hi[2] + r};
+    VisitBox(w.grid, blo, bhi, [&](uint32_t v) {
+      for (const auto& [a, b] : run) {
+        const double d = PointSegmentDistance(w.prelim[v], a, b);
+        if (d > r || d >= w.dist[v]) continue;
+        if (w.dist[v] == kInf) w.touched.push_back(v);
+        w.dist[v] = d;
+      }
+    });
+    run.clear();
+    lo = {kInf, kInf, kInf}, hi = {-kInf, -kInf, -kInf};
+  };
+  const double span = std::max(r, w.grid.cell);
   for (std::size_t i = 0; i + 1 < q.size(); ++i) {
     double len = Length(Sub(q[i + 1], q[i]));
     int parts = std::max(1, static_cast<int>(std::ceil(len / w.grid.cell)));
     parts = std::min(parts, 1 << 20);
     for (int k = 0; k < parts; ++k) {
-      Vec3 a, b, lo, hi;
+      Vec3 a, b;
       for (int d = 0; d < 3; ++d) {
         a[d] = q[i][d] + (q[i + 1][d] - q[i][d]) * k / parts;
         b[d] = q[i][d] + (q[i + 1][d] - q[i][d]) * (k + 1) / parts;
-        lo[d] = std::min(a[d], b[d]) - r;
-        hi[d] = std::max(a[d], b[d]) + r;
+        lo[d] = std::min({lo[d], a[d], b[d]});
+        hi[d] = std::max({hi[d], a[d], b[d]});
       }
-      VisitBox(w.grid, lo, hi, [&](uint32_t v) {
-        double d = PointSegmentDistance(w.prelim[v], a, b);
-        if (d > r || d >= w.dist[v]) return;
-        if (w.dist[v] == kInf) w.touched.push_back(v);
-        w.dist[v] = d;
-      });
+      run.push_back({a, b});
+      if (std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}) >= span) flush();
     }
   }
+  flush();
 }
 
 /** Dijkstra from s to t over nodes with a finite curve distance that are free (or t).

@@ -136,15 +136,17 @@ void VisitBox(const PointGrid& g, const Vec3& lo, const Vec3& hi, Visit&& visit)
     a[d] = CellCoord(lo[d], g.origin[d], g.cell);
     b[d] = CellCoord(hi[d], g.origin[d], g.cell);
   }
+  // The keys of one (i, j) column are contiguous and ascend with k: one binary search per
+  // column, then a scan (the same cells in the same order as a search per cell).
   for (int64_t i = a[0]; i <= b[0]; ++i)
-    for (int64_t j = a[1]; j <= b[1]; ++j)
-      for (int64_t k = a[2]; k <= b[2]; ++k) {
-        uint64_t key = CellKey(i, j, k);
-        auto it = std::lower_bound(g.keys.begin(), g.keys.end(), key);
-        if (it == g.keys.end() || *it != key) continue;
-        std::size_t c = static_cast<std::size_t>(it - g.keys.begin());
+    for (int64_t j = a[1]; j <= b[1]; ++j) {
+      const uint64_t last = CellKey(i, j, b[2]);
+      auto it = std::lower_bound(g.keys.begin(), g.keys.end(), CellKey(i, j, a[2]));
+      for (; it != g.keys.end() && *it <= last; ++it) {
+        const std::size_t c = static_cast<std::size_t>(it - g.keys.begin());
         for (uint32_t e = g.starts[c]; e < g.starts[c + 1]; ++e) visit(g.ids[e]);
       }
+    }
 }
 
 }  // namespace hex::match::internal

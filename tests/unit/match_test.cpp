@@ -8,6 +8,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <random>
 #include <set>
 #include <utility>
 #include <vector>
@@ -460,6 +461,46 @@ TEST(MatchTest, BadInputGivesAStatusNotACrash) {
   int calls = 0;
   MatchResult cancelled = MatchBoundary(c->core, c->s, c->f, *c->bvh, {}, [&](double) { return ++calls < 2; });
   EXPECT_EQ(cancelled.status, Status::kCancelled);
+}
+
+// VisitBox scans each (i, j) column of cells with one binary search: it must visit what a
+// search per cell visits, in the same order (cells by i, j, k; ids ascending in a cell), for
+// points on both sides of the grid's origin and for boxes that are empty, flat or inverted.
+TEST(MatchTest, PointGridBoxVisitsTheCellsABoxOverlapsInOrder) {
+  std::mt19937_64 rng{20261224};
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  std::vector<Vec3> pts(2000);
+  for (Vec3& p : pts) p = {u(rng), u(rng), 0.25 * u(rng)};
+  const internal::PointGrid g = internal::BuildPointGrid(pts, 0.37);
+  std::map<uint64_t, std::vector<uint32_t>> cells;
+  for (uint32_t i = 0; i < pts.size(); ++i) {
+    const Vec3& p = pts[i];
+    cells[internal::CellKey(internal::CellCoord(p[0], g.origin[0], g.cell), internal::CellCoord(p[1], g.origin[1], g.cell),
+                            internal::CellCoord(p[2], g.origin[2], g.cell))]
+        .push_back(i);
+  }
+  std::size_t nonempty = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    Vec3 lo{u(rng), u(rng), u(rng)}, hi{u(rng), u(rng), u(rng)};
+    if (trial % 3 != 0)  // two in three are proper boxes; the rest may be inverted
+      for (int d = 0; d < 3; ++d)
+        if (lo[d] > hi[d]) std::swap(lo[d], hi[d]);
+    if (trial % 10 == 1) hi[2] = lo[2];  // flat
+    std::vector<uint32_t> want, got;
+    int64_t a[3], b[3];
+    for (int d = 0; d < 3; ++d)
+      a[d] = internal::CellCoord(lo[d], g.origin[d], g.cell), b[d] = internal::CellCoord(hi[d], g.origin[d], g.cell);
+    for (int64_t i = a[0]; i <= b[0]; ++i)
+      for (int64_t j = a[1]; j <= b[1]; ++j)
+        for (int64_t k = a[2]; k <= b[2]; ++k) {
+          auto it = cells.find(internal::CellKey(i, j, k));
+          if (it != cells.end()) want.insert(want.end(), it->second.begin(), it->second.end());
+        }
+    internal::VisitBox(g, lo, hi, [&](uint32_t v) { got.push_back(v); });
+    EXPECT_EQ(got, want) << "trial " << trial;
+    nonempty += !want.empty();
+  }
+  EXPECT_GT(nonempty, 100u);  // the boxes did find points
 }
 
 }  // namespace
