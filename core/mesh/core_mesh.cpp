@@ -257,15 +257,36 @@ std::vector<uint32_t> InvisibleNodes(const HexMesh& m, const std::vector<uint32_
 
 /** Removes kept cells until the kept boundary is a closed 2-manifold (and, with `visible`,
  *  every boundary node is seen from outside: InvisibleNodes); returns how many. At each bad
- *  node the kept cell with the fewest kept face neighbours goes. */
+ *  node the kept cell with the fewest kept face neighbours goes.
+ *
+ *  Incremental: both tests at a node depend only on the boundary quads at it, and removing
+ *  a cell changes boundary quads only at its own 8 nodes (every bad node loses a cell, so
+ *  it is among them). After the first pass over the whole boundary, each round re-tests
+ *  just the nodes of the cells it removed, on the kept boundary quads of the kept cells at
+ *  those nodes (in ascending face order, as KeptBoundary lists them, so the visibility
+ *  test adds the same normals in the same order): the same rounds and the same cells as
+ *  re-testing everything, for a fraction of the time (re-testing the whole boundary each
+ *  round was half of mixed_orientation_rotor's 45 s core stage). */
 std::size_t MakeManifold(const HexMesh& m, const std::vector<int64_t>& nb, std::vector<uint8_t>* keep,
                          bool visible = false) {
   Incidence inc(m);
   std::size_t removed = 0;
+  const std::vector<uint32_t> all = KeptBoundary(nb, *keep);
+  std::vector<uint32_t> manifold_bad = NonManifoldNodes(m, all);  // sorted, unique
+  std::vector<uint32_t> invisible = visible ? InvisibleNodes(m, all, kVisibleCos) : std::vector<uint32_t>{};
+  std::vector<uint8_t> retest(m.NodeCount(), 0);
+  // Replaces the entries of `set` at nodes marked in `retest` by those of `fresh` there.
+  auto update = [&](std::vector<uint32_t>* set, const std::vector<uint32_t>& fresh) {
+    std::vector<uint32_t> out;
+    for (uint32_t v : *set)
+      if (!retest[v]) out.push_back(v);
+    for (uint32_t v : fresh)
+      if (retest[v]) out.push_back(v);
+    std::sort(out.begin(), out.end());
+    set->swap(out);
+  };
   for (;;) {
-    const std::vector<uint32_t> bfaces = KeptBoundary(nb, *keep);
-    std::vector<uint32_t> bad = NonManifoldNodes(m, bfaces);
-    if (visible && bad.empty()) bad = InvisibleNodes(m, bfaces, kVisibleCos);
+    const std::vector<uint32_t>& bad = !manifold_bad.empty() ? manifold_bad : invisible;
     if (bad.empty()) return removed;
     std::vector<uint32_t> drop;
     for (uint32_t v : bad) {
@@ -281,6 +302,27 @@ std::size_t MakeManifold(const HexMesh& m, const std::vector<int64_t>& nb, std::
       if (best >= 0) drop.push_back(static_cast<uint32_t>(best));
     }
     for (uint32_t h : drop) removed += (*keep)[h], (*keep)[h] = 0;
+    std::vector<uint32_t> nodes, faces;
+    for (uint32_t h : drop)
+      for (int c = 0; c < 8; ++c) nodes.push_back(m.hexes[8 * h + c]);
+    std::sort(nodes.begin(), nodes.end());
+    nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
+    for (uint32_t v : nodes) {
+      retest[v] = 1;
+      for (uint32_t i = inc.offset[v]; i < inc.offset[v + 1]; ++i) {
+        const uint32_t h = inc.hexes[i];
+        if (!(*keep)[h]) continue;
+        for (uint32_t f = 0; f < 6; ++f) {
+          const int64_t o = nb[6 * h + f];
+          if (o < 0 || !(*keep)[o]) faces.push_back(6 * h + f);
+        }
+      }
+    }
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    update(&manifold_bad, NonManifoldNodes(m, faces));
+    if (visible) update(&invisible, InvisibleNodes(m, faces, kVisibleCos));
+    for (uint32_t v : nodes) retest[v] = 0;
   }
 }
 
