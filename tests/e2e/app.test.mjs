@@ -6,7 +6,7 @@
 //
 // Usage: node tests/e2e/app.test.mjs [--only name,name] [--keep-open]
 // Env: HEXMESH_SHARED_DIR (default <repo>/../shared), CHROMIUM (default /usr/bin/chromium),
-//      E2E_MODEL (default dragknob), E2E_BIG_MODEL (default rocker_arm),
+//      E2E_MODEL (default sphere), E2E_BIG_MODEL (default rocker_arm),
 //      E2E_BIG_PARAMS (form fields for the long-task run, default none), E2E_LONGTASK_STRICT=1 (fail over 100 ms).
 import { chromium } from 'playwright-core';
 import { spawn, spawnSync } from 'node:child_process';
@@ -21,7 +21,7 @@ const SHARED = process.env.HEXMESH_SHARED_DIR || path.resolve(REPO, '../shared')
 const SHOTS = path.join(REPO, 'tests/e2e/screenshots');
 const CLI = path.join(REPO, 'build/native/hexmesh');
 const WASM = path.join(REPO, 'build/wasm/hexmesh.mjs');
-const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'dragknob'}.stl`);
+const MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_MODEL || 'sphere'}.stl`);
 const BIG_MODEL = path.join(SHARED, 'corpus/public', `${process.env.E2E_BIG_MODEL || 'rocker_arm'}.stl`);
 const BAD_MODEL = path.join(SHARED, 'corpus/bad/truncated_binary_anchor.stl');
 const EMPTY_MODEL = path.join(SHARED, 'corpus/bad/empty.stl');
@@ -92,6 +92,15 @@ async function waitSettled(prevRuns, timeout = MESH_TIMEOUT) {
     return h && h.runs > n && /^(done|error|cancelled)/.test(h.status);
   }, prevRuns, { timeout, polling: 100 });
   return status();
+}
+
+/** Opens the app without the bundled model (web/?model=none) and waits until it is ready:
+    for the tests that mesh a file of their own (the bundled fandisk takes ~30 s to mesh in
+    the browser, and default_model checks it once). */
+async function openWithoutModel() {
+  await page.goto(new URL('web/?model=none', baseUrl).href);
+  await page.waitForFunction(() => window.__hexmesh && window.__hexmesh.ready && /^ready/.test(window.__hexmesh.status),
+    null, { timeout: 60000 });
 }
 
 async function runs() {
@@ -487,9 +496,9 @@ async function runTests() {
     await shot('embed_example');
   });
 
-  // Issue 13, "the app shows a state that is not true" (tests/e2e/app_state.mjs).
-  await page.goto(baseUrl);
-  await page.waitForFunction(() => window.__hexmesh && /^(done|error)/.test(window.__hexmesh.status), null, { timeout: MESH_TIMEOUT });
+  // Issue 13, "the app shows a state that is not true" (tests/e2e/app_state.mjs). A fresh
+  // page without the bundled model (its first test meshes MODEL itself).
+  await openWithoutModel();
   await runAppStateTests({
     test, check, shot, status, waitSettled, runs, meshFile, dropFile, waitViews, parseVtk,
     page: () => page, context: () => ctx, baseUrl: () => baseUrl,
@@ -500,8 +509,7 @@ async function runTests() {
   // view), built, with no inverted element in the report; with boundary-matching 0 in the
   // Parameters form the next run ends at the core, and set back to 1 it has the final again.
   await test('default_run_shows_the_final_mesh', async () => {
-    await page.goto(baseUrl);
-    await page.waitForFunction(() => window.__hexmesh && /^(done|error)/.test(window.__hexmesh.status), null, { timeout: MESH_TIMEOUT });
+    await openWithoutModel();
     await page.locator('#params-card summary').click();
     const field = page.locator('#opt-boundary-matching');
     check(await field.count() === 1, 'no boundary-matching field in the Parameters form');

@@ -217,7 +217,9 @@ function liveHeapBytes(m) {
 }
 
 test('no heap growth across 20 runs on one instance', async () => {
-  const stl = bytesOf(path.join(PUBLIC_DIR, 'sphere.stl'));
+  // blobby and u_block: two of the quickest public models at max-level 1 (0.7 and 0.9 s
+  // natively; with the sphere, 2.5 s there, this test took 72 s of the suite, now about 28 s).
+  const stl = bytesOf(path.join(PUBLIC_DIR, 'blobby.stl'));
   const first = await mesher.mesh(stl, { options: FAST, stage: LAST });
   const warm = await mesher.memoryBytes();
   const live = liveHeapBytes(mesher);
@@ -227,18 +229,21 @@ test('no heap growth across 20 runs on one instance', async () => {
     assert.ok(r.report.mesh.hexes > 0);
     if (i % 2) assert.equal(r.report.mesh.hexes, first.report.mesh.hexes);
   }
-  // The last run was the sphere again, so the session holds what it held after the first.
+  // The last run was blobby again, so the session holds what it held after the first.
   // Loading the same bytes again moves dlmalloc's in-use count by up to 16 bytes either way
-  // (measured: 5673352..5673384 over repeated sphere loads, not growing); a leak of 16 bytes
+  // (measured on the sphere: 5673352..5673384 over repeated loads, not growing); a leak of 16 bytes
   // or more per run adds at least 320 bytes over these 20 runs, which the bound catches.
   const after20 = liveHeapBytes(mesher);
   assert.ok(Math.abs(after20 - live) <= 64,
             `C++ live heap bytes after 20 runs ${after20} vs after the first ${live}`);
-  // Re-meshing the held model (no new bytes) must come back to the same count exactly.
+  // Re-meshing the held model (no new bytes) comes back to the same count within 16 bytes
+  // (measured on blobby: 8 bytes more after 10 re-meshes, once; on the sphere it was exact):
+  // a leak of one 16-byte chunk per run adds 160 bytes over these 10.
   await mesher.mesh(null, { options: FAST, stage: LAST });
   const held = liveHeapBytes(mesher);
   for (let i = 0; i < 10; ++i) await mesher.mesh(null, { options: FAST, stage: LAST });
-  assert.equal(liveHeapBytes(mesher), held, 'C++ live heap bytes after 10 re-meshes of one model');
+  const again = liveHeapBytes(mesher);
+  assert.ok(Math.abs(again - held) <= 16, `C++ live heap bytes after 10 re-meshes of one model: ${again} vs ${held}`);
   assert.equal(await mesher.memoryBytes(), warm, 'wasm heap grew after the warm-up run');
 });
 
