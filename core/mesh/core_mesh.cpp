@@ -106,24 +106,33 @@ bool ClassifyNodes(const HexMesh& m, const std::vector<uint8_t>& near, const std
 
 /** Neighbour across each face (6 per hex), -1 on the mesh boundary. */
 std::vector<int64_t> FaceNeighbors(const HexMesh& m) {
+  // The sorted node ids packed two to a word: the same order as comparing the four ids
+  // in turn, with two integer comparisons instead of std::array's memcmp and loop (the sort
+  // was a fifth of a core stage's time on a 224k-cell grid).
   struct Face {
-    std::array<uint32_t, 4> key;
+    uint64_t hi, lo;
     uint32_t id;
-    bool operator<(const Face& o) const { return key != o.key ? key < o.key : id < o.id; }
+    bool operator<(const Face& o) const {
+      return hi != o.hi ? hi < o.hi : (lo != o.lo ? lo < o.lo : id < o.id);
+    }
+    bool SameKey(const Face& o) const { return hi == o.hi && lo == o.lo; }
   };
   const std::size_t nh = m.HexCount();
   std::vector<Face> faces(6 * nh);
   for (std::size_t h = 0; h < nh; ++h)
     for (int f = 0; f < 6; ++f) {
+      std::array<uint32_t, 4> key;
+      for (int c = 0; c < 4; ++c) key[c] = m.hexes[8 * h + kHexFaces[f][c]];
+      std::sort(key.begin(), key.end());
       Face& x = faces[6 * h + f];
-      for (int c = 0; c < 4; ++c) x.key[c] = m.hexes[8 * h + kHexFaces[f][c]];
-      std::sort(x.key.begin(), x.key.end());
+      x.hi = uint64_t{key[0]} << 32 | key[1];
+      x.lo = uint64_t{key[2]} << 32 | key[3];
       x.id = static_cast<uint32_t>(6 * h + f);
     }
   std::sort(faces.begin(), faces.end());
   std::vector<int64_t> nb(6 * nh, -1);
   for (std::size_t a = 0; a + 1 < faces.size(); ++a)
-    if (faces[a].key == faces[a + 1].key) {
+    if (faces[a].SameKey(faces[a + 1])) {
       nb[faces[a].id] = faces[a + 1].id / 6;
       nb[faces[a + 1].id] = faces[a].id / 6;
     }
