@@ -323,9 +323,9 @@ def main():
         print("FAIL: %s not built (run tools/build)" % CLI)
         return 1
     with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(JOBS) as pool:
-        # The bad files with no source model first: they are the longest runs (the non-
-        # manifold example017 about 100 s: its core is made twice), so they start at once
-        # instead of finishing last. The ones with a source model wait for its result, so
+        # The bad files with no source model first: they are among the longest runs (the
+        # non-manifold example017 about 46 s, its margin search matching three times), so they
+        # start at once instead of finishing last. The ones with a source model wait for its result, so
         # they come after the public models (the pool runs jobs in submission order).
         rep = {name: pool.submit(repair_one, name, code, tmp, None)
                for name, code in REPAIR.items() if name not in SAME_MODEL}
