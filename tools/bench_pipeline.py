@@ -1,8 +1,10 @@
 #!/usr/bin/python3
 """Benchmark: the native pipeline on every public model, one table row per model
 (triangles, grid level, final hexes, seconds per stage, total wall time and hexes per
-second end to end; for the matched stage also the core's boundary nodes, its microseconds
-per boundary node and its share of the stages' total). Extra arguments go to the CLI."""
+second end to end; for the matching also its seconds (report matching.seconds: the one
+that made the matched mesh, inside the core stage's margin search by default) and those of
+every margin tried, the core's boundary nodes, microseconds per boundary node and the share
+of the stages' total that all the matchings took). Extra arguments go to the CLI."""
 import json
 import os
 import subprocess
@@ -20,8 +22,9 @@ def main():
     models = sorted(f for f in os.listdir(PUBLIC) if f.endswith(".stl"))
     stages = ["read", "features", "grid", "core", "matched", "final"]
     print("| model | triangles | level | hexes | " + " | ".join(s + " s" for s in stages) +
-          " | boundary nodes | matched us/node | matched share | wall s | hexes/s |")
-    print("|---" * (len(stages) + 9) + "|")
+          " | matching s | all margins' matching s | boundary nodes | matching us/node |"
+          " matching share | wall s | hexes/s |")
+    print("|---" * (len(stages) + 11) + "|")
     with tempfile.TemporaryDirectory() as tmp:
         for m in models:
             rep = os.path.join(tmp, "r.json")
@@ -34,13 +37,20 @@ def main():
                 continue
             r = json.load(open(rep))
             sec = {s["name"]: s["seconds"] for s in r["stages"]}
-            nodes = r.get("matching", {}).get("boundary_nodes", 0)
-            per_node = 1e6 * sec.get("matched", 0) / nodes if nodes else 0
-            share = sec.get("matched", 0) / max(sum(sec.values()), 1e-12)
-            print("| %s | %d | %d | %d | %s | %d | %.1f | %.0f%% | %.2f | %.0f |" % (
+            # The matching that made the matched mesh: with the margin search it ran inside
+            # the core stage (whose seconds include every margin's matching) and the matched
+            # stage only takes its result, so its own seconds are about 0; the report's
+            # matching.seconds is that one matching's time wherever it ran.
+            match = r.get("matching", {})
+            nodes = match.get("boundary_nodes", 0)
+            msec = match.get("seconds", sec.get("matched", 0))
+            tries = sum(t.get("match_seconds", 0) for t in r.get("core", {}).get("margins_tried", []))
+            per_node = 1e6 * msec / nodes if nodes else 0
+            share = max(msec, tries) / max(sum(sec.values()), 1e-12)
+            print("| %s | %d | %d | %d | %s | %.3f | %.3f | %d | %.1f | %.0f%% | %.2f | %.0f |" % (
                 m[:-4], r["input"]["triangles"], r["grid"]["level"], r["mesh"]["hexes"],
-                " | ".join("%.3f" % sec.get(s, 0) for s in stages), nodes, per_node, 100 * share, wall,
-                r["mesh"]["hexes"] / wall))
+                " | ".join("%.3f" % sec.get(s, 0) for s in stages), msec, tries, nodes, per_node,
+                100 * share, wall, r["mesh"]["hexes"] / wall))
 
 
 if __name__ == "__main__":

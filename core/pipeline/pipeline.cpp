@@ -359,6 +359,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     margins = {co.margin, std::round(co.margin * 2 / 3 * 1e9) / 1e9, co.margin / 2};  // 0.3: 0.2, 0.15
   s.core_info.margins_tried.clear();
   s.core_info.margin_pieces.clear();
+  s.core_info.margin_match_seconds.clear();
   // Which cells are inside does not depend on the margin: classified once.
   const mesh::CoreCells cells = mesh::ClassifyCells(s.meshes[2], *s.bvh, StageSpan(progress, Stage::kCore, 0, 0.5));
   if (cells.status != Status::kOk) {
@@ -405,9 +406,11 @@ Status RunCore(State& s, const ProgressFn& progress) {
       cr = std::move(ci);
       break;
     }
+    const double match_t0 = Now();
     auto mr = std::make_unique<match::MatchResult>(
         match::MatchBoundary(ci.mesh, s.surface, s.features, *s.bvh, match::MatchOptions{},
                              StageSpan(progress, Stage::kCore, 0.5 + i * span, 0.5 + (i + 1) * span)));
+    const double match_seconds = Now() - match_t0;
     if (mr->status == Status::kCancelled) {
       s.message = mr->message;
       return mr->status;
@@ -421,6 +424,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     const std::size_t pieces = mesh::ComponentCount(ci.mesh);
     s.core_info.margins_tried.push_back({margins[i], folds});
     s.core_info.margin_pieces.push_back(pieces);
+    s.core_info.margin_match_seconds.push_back(match_seconds);
     // First a core in no more pieces than with no margin at all: a margin that splits a
     // thin part off leaves the final mesh in disconnected pieces (fan: 10 pieces at 0.3, 5
     // at 0.2, 1 at 0.15 and with no margin). Fewer but still more pieces do not count
@@ -437,6 +441,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     if (take) {
       cr = std::move(ci);
       kept_match = std::move(mr);
+      s.searched_match_seconds = match_seconds;
       best_folds = folds;
       best_pieces = pieces;
       s.core_info.margin = margins[i];
@@ -495,11 +500,13 @@ Status RunCore(State& s, const ProgressFn& progress) {
 /** Buffer layer and feature capture on the core mesh (core/match). */
 Status RunMatched(State& s, const ProgressFn& progress) {
   // The margin search already matched this core (the same result: matching is deterministic).
+  const double t0 = Now();
   match::MatchResult mr =
       s.searched_match ? std::move(*s.searched_match)
                        : match::MatchBoundary(s.meshes[static_cast<int>(Stage::kCore)], s.surface, s.features,
                                               *s.bvh, match::MatchOptions{},
                                               StageSpan(progress, Stage::kMatched, 0, 1));
+  s.match_seconds = s.searched_match ? s.searched_match_seconds : Now() - t0;
   s.searched_match.reset();
   if (mr.status != Status::kOk) {
     s.message = mr.message;

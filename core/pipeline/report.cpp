@@ -239,6 +239,8 @@ void WriteStageInfo(JsonWriter& w, const Pipeline::State& s) {
       w.Key("margin").Number(s.core_info.margins_tried[i].first);
       w.Key("unrepaired_folds").Int(s.core_info.margins_tried[i].second);
       if (i < s.core_info.margin_pieces.size()) w.Key("pieces").Int(s.core_info.margin_pieces[i]);
+      if (i < s.core_info.margin_match_seconds.size())
+        w.Key("match_seconds").Number(s.core_info.margin_match_seconds[i]);
       w.EndObject();
     }
     w.EndArray();
@@ -251,6 +253,7 @@ void WriteMatching(JsonWriter& w, const Pipeline::State& s) {
   if (!s.done[static_cast<int>(Stage::kMatched)]) return;
   const match::MatchStats& m = s.match_stats;
   w.Key("matching").BeginObject();
+  w.Key("seconds").Number(s.match_seconds);
   w.Key("boundary_nodes").Int(m.boundary_nodes);
   w.Key("buffer_hexes").Int(m.boundary_quads);
   w.Key("nodes_projected").Int(m.nodes_projected);

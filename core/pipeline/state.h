@@ -71,6 +71,7 @@ struct CoreInfo {
   double margin = 0;
   std::vector<std::pair<double, std::size_t>> margins_tried;
   std::vector<std::size_t> margin_pieces;  ///< core pieces at each of margins_tried
+  std::vector<double> margin_match_seconds;  ///< time of the matching at each of margins_tried
 };
 
 struct Pipeline::State {
@@ -95,6 +96,10 @@ struct Pipeline::State {
   /// matched stage to take instead of matching the same core again; empty otherwise.
   std::unique_ptr<match::MatchResult> searched_match;
   match::MatchStats match_stats;             ///< the matched stage's counts (report `matching`)
+  /// Seconds of the matching that made the matched mesh: in the margin search (part of the
+  /// core stage's time, the matched stage then reuses its result) or in the matched stage.
+  double match_seconds = 0;
+  double searched_match_seconds = 0;         ///< with searched_match: its matching's seconds
   mesh::NodeConstraints matched_constraints; ///< per node of meshes[kMatched], for the final stage
   /// The quality stage's constraints (released curve nodes become surface nodes) and counts.
   mesh::NodeConstraints final_constraints;

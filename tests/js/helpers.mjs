@@ -97,6 +97,8 @@ export function meshFileDifference(a, b) {
 export function withoutTimings(report) {
   const r = structuredClone(report);
   if (Array.isArray(r.stages)) for (const s of r.stages) delete s.seconds;
+  if (r.matching) delete r.matching.seconds;
+  for (const m of r.core?.margins_tried ?? []) delete m.match_seconds;
   return r;
 }
 
