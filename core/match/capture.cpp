@@ -182,7 +182,8 @@ void CurveDistances(Work& w, const std::vector<Vec3>& q, double r) {
       }
     });
     run.clear();
-    lo = {kInf, kInf, kInf}, hi = {-kInf, -kInf, -kInf};
+    lo = {kInf, kInf, kInf};
+    hi = {-kInf, -kInf, -kInf};
   };
   const double span = std::max(r, w.grid.cell);
   for (std::size_t i = 0; i + 1 < q.size(); ++i) {

@@ -441,7 +441,7 @@ Status RunCore(State& s, const ProgressFn& progress) {
     if (take) {
       cr = std::move(ci);
       kept_match = std::move(mr);
-      s.searched_match_seconds = match_seconds;
+      s.match_seconds = match_seconds;  // the matched stage takes this matching's result
       best_folds = folds;
       best_pieces = pieces;
       s.core_info.margin = margins[i];
@@ -506,7 +506,7 @@ Status RunMatched(State& s, const ProgressFn& progress) {
                        : match::MatchBoundary(s.meshes[static_cast<int>(Stage::kCore)], s.surface, s.features,
                                               *s.bvh, match::MatchOptions{},
                                               StageSpan(progress, Stage::kMatched, 0, 1));
-  s.match_seconds = s.searched_match ? s.searched_match_seconds : Now() - t0;
+  if (!s.searched_match) s.match_seconds = Now() - t0;  // else the margin search set it
   s.searched_match.reset();
   if (mr.status != Status::kOk) {
     s.message = mr.message;

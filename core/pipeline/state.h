@@ -99,7 +99,6 @@ struct Pipeline::State {
   /// Seconds of the matching that made the matched mesh: in the margin search (part of the
   /// core stage's time, the matched stage then reuses its result) or in the matched stage.
   double match_seconds = 0;
-  double searched_match_seconds = 0;         ///< with searched_match: its matching's seconds
   mesh::NodeConstraints matched_constraints; ///< per node of meshes[kMatched], for the final stage
   /// The quality stage's constraints (released curve nodes become surface nodes) and counts.
   mesh::NodeConstraints final_constraints;
